@@ -1,0 +1,103 @@
+"""One math namespace for NumPy (batched) and one for CasADi (symbolic).
+
+Plant and controller formulas are written once against an ``Ops`` object, so the
+same code runs on NumPy arrays of shape ``(K, n)`` (a batch of K rows) and on
+CasADi column vectors of shape ``(n, 1)``.
+
+A vector is split into its components with ``ops.unpack`` and put back together
+with ``ops.pack``; a NumPy component is a ``(K,)`` array, a CasADi component a
+scalar expression.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["Ops", "NUMPY", "casadi_ops"]
+
+
+@dataclass(frozen=True)
+class Ops:
+    """The elementary functions a formula may use.
+
+    Attributes
+    ----------
+    name
+        ``"numpy"`` or ``"casadi"``.
+    sin, cos, tan, exp, log, sqrt, tanh, fabs
+        Elementwise functions.
+    fmin, fmax
+        Elementwise minimum and maximum of two arguments.
+    where
+        ``where(condition, a, b)``: ``a`` where the condition holds, else ``b``.
+    unpack
+        Split a batch ``(K, n)`` (or a column ``(n, 1)``) into its n components.
+    pack
+        Inverse of ``unpack``: components back into ``(K, n)`` (or ``(n, 1)``).
+    """
+
+    name: str
+    sin: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
+    tan: Callable[[Any], Any]
+    exp: Callable[[Any], Any]
+    log: Callable[[Any], Any]
+    sqrt: Callable[[Any], Any]
+    tanh: Callable[[Any], Any]
+    fabs: Callable[[Any], Any]
+    fmin: Callable[[Any, Any], Any]
+    fmax: Callable[[Any, Any], Any]
+    where: Callable[[Any, Any, Any], Any]
+    unpack: Callable[[Any], list]
+    pack: Callable[[Sequence[Any]], Any]
+
+    def clip(self, value: Any, low: Any, high: Any) -> Any:
+        """Clamp ``value`` elementwise to ``[low, high]``."""
+        return self.fmin(self.fmax(value, low), high)
+
+
+def _numpy_pack(components: Sequence[Any]) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*components), axis=-1)
+
+
+NUMPY = Ops(
+    name="numpy",
+    sin=np.sin,
+    cos=np.cos,
+    tan=np.tan,
+    exp=np.exp,
+    log=np.log,
+    sqrt=np.sqrt,
+    tanh=np.tanh,
+    fabs=np.abs,
+    fmin=np.minimum,
+    fmax=np.maximum,
+    where=np.where,
+    unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
+    pack=_numpy_pack,
+)
+
+
+def casadi_ops() -> Ops:
+    """The CasADi namespace (CasADi is imported only when this is called)."""
+    import casadi as ca
+
+    return Ops(
+        name="casadi",
+        sin=ca.sin,
+        cos=ca.cos,
+        tan=ca.tan,
+        exp=ca.exp,
+        log=ca.log,
+        sqrt=ca.sqrt,
+        tanh=ca.tanh,
+        fabs=ca.fabs,
+        fmin=ca.fmin,
+        fmax=ca.fmax,
+        where=ca.if_else,
+        unpack=lambda x: [x[i] for i in range(x.shape[0])],
+        pack=lambda components: ca.vertcat(*components),
+    )
