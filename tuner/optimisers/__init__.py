@@ -1,0 +1,47 @@
+"""Registry of optimisers on the unit cube, imported lazily by name.
+
+Every optimiser has the signature of `tuner.optimisers.base.Minimizer`::
+
+    minimize(fun, dim, budget, rng, x0=None, callback=None, **options) -> OptimizeResult
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from tuner.optimisers.base import Minimizer, OptimizeResult
+
+__all__ = ["OPTIMISERS", "OptimizeResult", "describe", "get_optimiser"]
+
+OPTIMISERS: dict[str, str] = {
+    "cmaes": "tuner.optimisers.cmaes:minimize",
+    "de": "tuner.optimisers.de:minimize",
+    "nelder-mead": "tuner.optimisers.nelder_mead:minimize",
+}
+
+_DESCRIPTIONS: dict[str, str] = {
+    "cmaes": "CMA-ES (pycma): adapts a Gaussian search distribution; batched generations",
+    "de": "Differential evolution (scipy): global population search; batched generations",
+    "nelder-mead": "Nelder-Mead simplex (scipy): local, derivative-free; one simulation at a time",
+}
+
+
+def get_optimiser(name: str) -> Minimizer:
+    """Import and return the ``minimize`` function registered under ``name``.
+
+    Raises
+    ------
+    KeyError
+        If ``name`` is not registered; the message lists the known names.
+    """
+    try:
+        target = OPTIMISERS[name]
+    except KeyError:
+        raise KeyError(f"unknown optimiser {name!r}; known: {', '.join(OPTIMISERS)}") from None
+    module, function = target.split(":")
+    return getattr(importlib.import_module(module), function)
+
+
+def describe() -> dict[str, str]:
+    """One-line description of each registered optimiser, by name."""
+    return dict(_DESCRIPTIONS)
