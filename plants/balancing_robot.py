@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
@@ -107,16 +108,32 @@ class BalancingRobot:
         if self.back_emf not in ("axle", "relative"):
             raise ValueError(f"back_emf: expected 'axle' or 'relative', got {self.back_emf!r}")
 
+    @cached_property
+    def alpha(self) -> Any:
+        """Translational inertia ``2 Mw + 2 Jw / r**2 + Mp``, kg."""
+        return 2 * self.Mw + 2 * self.Jw / self.r**2 + self.Mp
+
+    @cached_property
+    def gamma(self) -> Any:
+        """Body inertia about the axle ``Jp + Mp l**2``, kg m^2."""
+        return self.Jp + self.Mp * self.l**2
+
+    @cached_property
+    def j_delta(self) -> Any:
+        """Yaw inertia ``Jp_delta + 2 Jwd + (Mw + Jw / r**2) D**2 / 2``, kg m^2."""
+        return self.Jp_delta + 2 * self.Jwd + (self.Mw + self.Jw / self.r**2) * self.D**2 / 2
+
     def motor_torques(self, x: Any, u: Any, ops: Ops) -> tuple[Any, Any]:
         """Torques of the left and right motors on their wheels, N m."""
         _, x_dot, _, theta_dot, _, delta_dot = ops.unpack(x)
         v_left, v_right = ops.unpack(u)
-        spin = theta_dot if self.back_emf == "relative" else 0.0
-        omega_left = (x_dot + 0.5 * self.D * delta_dot) / self.r - spin
-        omega_right = (x_dot - 0.5 * self.D * delta_dot) / self.r - spin
-        gain = self.km / self.R
-        return (gain * (v_left - self.ke * omega_left),
-                gain * (v_right - self.ke * omega_right))
+        forward = x_dot / self.r
+        if self.back_emf == "relative":
+            forward = forward - theta_dot
+        turn = (0.5 * self.D / self.r) * delta_dot
+        gain, emf = self.km / self.R, self.ke
+        return (gain * (v_left - emf * (forward + turn)),
+                gain * (v_right - emf * (forward - turn)))
 
     def dynamics(self, x: Any, u: Any, d: Any, ops: Ops) -> Any:
         """Time derivative of the state.
@@ -141,20 +158,16 @@ class BalancingRobot:
         fd_left, fd_right, fd_body = ops.unpack(d)
         tau_left, tau_right = self.motor_torques(x, u, ops)
         tau = tau_left + tau_right
-        alpha = 2 * self.Mw + 2 * self.Jw / self.r**2 + self.Mp
-        gamma = self.Jp + self.Mp * self.l**2
+        mpl = self.Mp * self.l
         sin_t, cos_t = ops.sin(theta), ops.cos(theta)
-        coupling = self.Mp * self.l * cos_t
-        force_x = (tau / self.r + fd_left + fd_right + fd_body
-                   + self.Mp * self.l * sin_t * theta_dot**2)
-        force_theta = -tau + fd_body * self.l * cos_t + self.Mp * self.g * self.l * sin_t
-        det = alpha * gamma - coupling**2
-        x_ddot = (gamma * force_x - coupling * force_theta) / det
-        theta_ddot = (alpha * force_theta - coupling * force_x) / det
-        j_delta = (self.Jp_delta + 2 * self.Jwd
-                   + (self.Mw + self.Jw / self.r**2) * self.D**2 / 2)
-        delta_ddot = (0.5 * self.D / self.r * (tau_left - tau_right)
-                      + 0.5 * self.D * (fd_left - fd_right)) / j_delta
+        coupling = mpl * cos_t
+        force_x = tau / self.r + fd_left + fd_right + fd_body + mpl * sin_t * theta_dot**2
+        force_theta = fd_body * self.l * cos_t + (mpl * self.g) * sin_t - tau
+        det = self.alpha * self.gamma - coupling**2
+        x_ddot = (self.gamma * force_x - coupling * force_theta) / det
+        theta_ddot = (self.alpha * force_theta - coupling * force_x) / det
+        delta_ddot = ((0.5 * self.D / self.r) * (tau_left - tau_right)
+                      + (0.5 * self.D) * (fd_left - fd_right)) / self.j_delta
         return ops.pack([x_dot, x_ddot, theta_dot, theta_ddot, delta_dot, delta_ddot])
 
     def failed(self, x: np.ndarray) -> np.ndarray:
@@ -192,8 +205,7 @@ class BalancingRobotPrinted(BalancingRobot):
         v_left, v_right = ops.unpack(u)
         fd_left, fd_right, fd_body = ops.unpack(d)
         km, ke = self.authority * self.km, self.authority * self.ke
-        alpha = 2 * self.Mw + 2 * self.Jw / self.r**2 + self.Mp
-        gamma = self.Jp + self.Mp * self.l**2
+        alpha, gamma = self.alpha, self.gamma
         sin_t, cos_t = ops.sin(theta), ops.cos(theta)
         beta = (alpha * gamma - self.Mp**2 * self.l**2 * cos_t**2) / (alpha * gamma)
         lever_x = 1 / self.r + self.Mp * self.l * cos_t / gamma

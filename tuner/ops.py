@@ -60,7 +60,11 @@ class Ops:
 
 
 def _numpy_pack(components: Sequence[Any]) -> np.ndarray:
-    return np.stack(np.broadcast_arrays(*components), axis=-1)
+    shape = max((np.shape(c) for c in components), key=len)
+    out = np.empty(shape + (len(components),))
+    for i, c in enumerate(components):
+        out[..., i] = c
+    return out
 
 
 NUMPY = Ops(

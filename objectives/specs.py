@@ -1,0 +1,202 @@
+"""Constraints per scenario and signal, a cost, and the loss that ranks candidates.
+
+A constraint is ``metric(signal) <= bound`` in one scenario. The loss puts every
+candidate that stays up and meets every constraint before every one that does not:
+
+- feasible: ``loss = min(cost, 1e6)``;
+- standing but violating: ``loss = 1e7 + 1e6 * min(violation, 1000)``, where
+  ``violation`` sums ``min((value - bound) / max(|bound|, 1e-6), 10)`` over the violated
+  constraints (a non-finite value counts 10);
+- fallen or diverged in any scenario: ``loss = 1e10 + 1e9 * (1 - survival)``, with
+  ``survival`` the mean over scenarios of the fraction of the duration survived.
+
+Every loss is finite, so a candidate that falls is a bad candidate, never an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from objectives.metrics import METRICS
+
+__all__ = ["Constraint", "Channel", "Assessment", "assess", "FEASIBLE_CAP"]
+
+FEASIBLE_CAP = 1e6
+INFEASIBLE = 1e7
+FALLEN = 1e10
+VIOLATION_CAP = 10.0
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """``metric(signal) <= bound`` in ``scenario``."""
+
+    scenario: str
+    signal: str
+    metric: str
+    bound: float
+
+
+@dataclass(frozen=True)
+class Channel:
+    """How to read one signal of one scenario out of a batch of traces.
+
+    Attributes
+    ----------
+    scenario
+        Scenario name.
+    signal
+        Signal name (a state or an input of the plant).
+    rows
+        ``slice`` of the trace rows that belong to the scenario (one per candidate).
+    column
+        Index into the trace's states (``kind == "response"``) or inputs.
+    kind
+        ``"response"`` or ``"input"``.
+    reference
+        For a response: index into the trace's loop references, or None (reference 0).
+    window
+        ``slice`` of samples the metrics see (from the reference's first change to
+        the scenario's end).
+    scale, band
+        Scale of the relative metrics (signal units; None = size of the move) and
+        settling band (fraction of the scale).
+    limits
+        For an input: its actuator limits ``(low, high)``.
+    """
+
+    scenario: str
+    signal: str
+    rows: slice
+    column: int
+    kind: str
+    reference: int | None
+    window: slice
+    scale: float | None = None
+    band: float = 0.02
+    limits: tuple[float, float] = (-np.inf, np.inf)
+
+    def metric(self, name: str, trace: Any, dt_hold: float) -> np.ndarray:
+        """One metric of this channel for every candidate, ``(K,)``."""
+        info = METRICS[name]
+        t = trace.t[self.window]
+        if self.kind == "input":
+            u = trace.u[self.rows, self.window, self.column]
+            return info.function(t, u, low=self.limits[0], high=self.limits[1],
+                                 dt_hold=dt_hold)
+        y = trace.x[self.rows, self.window, self.column]
+        if self.reference is None:
+            r = np.zeros_like(y)
+        else:
+            r = trace.r[self.rows, self.window, self.reference]
+        return info.function(t, y, r, scale=self.scale, band=self.band)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """Metrics, constraint outcomes and the loss of K candidates.
+
+    Attributes
+    ----------
+    metrics
+        ``(scenario, signal, metric) -> (K,)`` values, in the metric's unit.
+    constraints
+        The constraints, in order; ``values[:, c]`` belongs to ``constraints[c]``.
+    values
+        ``(K, C)`` constraint metric values.
+    passed
+        ``(K, C)`` booleans.
+    violation, survival, cost, loss
+        ``(K,)``; see the module docstring.
+    fell
+        ``(K,)`` True where the plant failed in some scenario.
+    feasible
+        ``(K,)`` True where the candidate stayed up and met every constraint.
+    """
+
+    metrics: dict[tuple[str, str, str], np.ndarray]
+    constraints: tuple[Constraint, ...]
+    values: np.ndarray
+    passed: np.ndarray
+    violation: np.ndarray
+    survival: np.ndarray
+    fell: np.ndarray
+    cost: np.ndarray
+    feasible: np.ndarray
+    loss: np.ndarray
+
+    def margins(self) -> np.ndarray:
+        """``(K, C)`` bound minus value (positive = met), in each metric's unit."""
+        bounds = np.array([c.bound for c in self.constraints])
+        return bounds[None, :] - self.values
+
+
+def assess(trace: Any, channels: dict[tuple[str, str], Channel],
+           constraints: tuple[Constraint, ...],
+           cost_terms: tuple[tuple[str, str, str, float], ...],
+           scenarios: dict[str, tuple[slice, float]], dt_hold: float,
+           extra_metrics: tuple[str, ...] = ()) -> Assessment:
+    """Score a batch of traces.
+
+    Parameters
+    ----------
+    trace
+        Trace of K candidates x S scenarios (rows grouped by scenario).
+    channels
+        ``(scenario, signal) -> Channel`` for every signal a constraint, a cost term or
+        the report needs.
+    constraints
+        The constraints to check.
+    cost_terms
+        ``(scenario, signal, metric, weight)``: the cost is the weighted sum.
+    scenarios
+        Scenario name -> (its rows in the trace, its duration in s); a failure after
+        a scenario's end does not count.
+    dt_hold
+        Controller sample time, s (for time in saturation).
+    extra_metrics
+        Further metrics to compute on every channel (for reports).
+    """
+    wanted: set[tuple[str, str, str]] = {(c.scenario, c.signal, c.metric) for c in constraints}
+    wanted |= {(s, g, m) for s, g, m, _ in cost_terms}
+    for (scenario, signal), channel in channels.items():
+        for name in extra_metrics:
+            if METRICS[name].kind == channel.kind:
+                wanted.add((scenario, signal, name))
+    metrics = {key: channels[key[:2]].metric(key[2], trace, dt_hold) for key in sorted(wanted)}
+
+    first = next(iter(scenarios.values()))[0]
+    k = first.stop - first.start
+    fell = np.zeros(k, dtype=bool)
+    survival = np.zeros(k)
+    for rows, duration in scenarios.values():
+        failed_at = trace.failed_at[rows]
+        fell |= failed_at <= duration
+        survival += np.minimum(failed_at, duration) / duration
+    survival /= len(scenarios)
+
+    values = np.column_stack([metrics[(c.scenario, c.signal, c.metric)] for c in constraints]) \
+        if constraints else np.zeros((k, 0))
+    bounds = np.array([c.bound for c in constraints])
+    finite = np.isfinite(values)
+    passed = finite & (values <= bounds)
+    with np.errstate(invalid="ignore"):
+        excess = np.where(finite, (values - bounds) / np.maximum(np.abs(bounds), 1e-6),
+                          VIOLATION_CAP)
+    violation = np.where(passed, 0.0, np.minimum(excess, VIOLATION_CAP)).sum(axis=1)
+
+    cost = np.zeros(k)
+    for scenario, signal, metric, weight in cost_terms:
+        cost = cost + weight * metrics[(scenario, signal, metric)]
+    cost = np.where(np.isfinite(cost), cost, FEASIBLE_CAP)
+
+    feasible = ~fell & passed.all(axis=1)
+    loss = np.where(feasible, np.minimum(cost, FEASIBLE_CAP),
+                    INFEASIBLE + 1e6 * np.minimum(violation, 1e3))
+    loss = np.where(fell, FALLEN + 1e9 * (1.0 - survival), loss)
+    return Assessment(metrics, constraints, values, passed, violation, survival, fell,
+                      cost, feasible, loss)
+

@@ -1,0 +1,114 @@
+"""Several loops, each measuring one signal, mixed into the plant's inputs.
+
+The plant's input ``a`` receives ``v_a = sum_j M[a, j] u_j`` clipped to its actuator
+limits, where ``u_j`` is loop j's output and ``M[a, j]`` the mixing weight, a
+parameter named ``mix.<input>.<loop>`` (fixed or tuned like a gain). A loop's
+integrator is held while its push would deepen the saturation of its own output
+limit or of any input it feeds (clamping anti-windup across the mixing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from tuner.controllers.pid import PIDLoop
+from tuner.ops import Ops
+
+__all__ = ["LoopController", "mixing_name"]
+
+
+def mixing_name(actuator: str, loop: str) -> str:
+    """Parameter name of the weight of ``loop`` in input ``actuator``."""
+    return f"mix.{actuator}.{loop}"
+
+
+def _direction(value: Any, low: float, high: float, ops: Ops) -> Any:
+    """+1 above ``high``, -1 below ``low``, else 0."""
+    return ops.where(value > high, 1.0, 0.0) - ops.where(value < low, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class LoopController:
+    """A controller made of named loops sampled every ``dt`` seconds.
+
+    Parameters
+    ----------
+    dt
+        Sample time, s.
+    loops
+        The loops, in order; loop j measures ``measured[j]``.
+    measured
+        Name of the plant signal each loop measures.
+    inputs
+        The plant's input names, in the plant's order.
+    mixing
+        ``(input, loop)`` pairs with a mixing weight; absent pairs are zero.
+    input_limits
+        ``(low, high)`` per input, input units.
+    """
+
+    dt: float
+    loops: tuple[PIDLoop, ...]
+    measured: tuple[str, ...]
+    inputs: tuple[str, ...]
+    mixing: tuple[tuple[str, str], ...]
+    input_limits: tuple[tuple[float, float], ...]
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        gains = tuple(n for loop in self.loops for n in loop.gain_names)
+        return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
+
+    def initial_state(self, y: Any, r: Any, ops: Ops) -> Any:
+        """Packed controller state at the first sample; ``y``, ``r`` packed per loop."""
+        ys, rs = ops.unpack(y), ops.unpack(r)
+        return ops.pack([c for loop, yj, rj in zip(self.loops, ys, rs)
+                         for c in loop.initial_state(yj, rj)])
+
+    def step(self, params: dict[str, Any], state: Any, y: Any, r: Any,
+             ops: Ops) -> tuple[Any, Any]:
+        """One sample: plant inputs ``(K, m)`` and the next state ``(K, s)``.
+
+        Parameters
+        ----------
+        params
+            Every name in ``parameter_names`` mapped to a value (scalar or ``(K,)``).
+        state
+            Packed state from ``initial_state`` or the previous step.
+        y, r
+            Measurements and references, one column per loop (signal units).
+        """
+        ys, rs, flat = ops.unpack(y), ops.unpack(r), ops.unpack(state)
+        outputs, raws, partials = [], [], []
+        offset = 0
+        for loop, yj, rj in zip(self.loops, ys, rs):
+            u, raw, partial = loop.output(params, flat[offset:offset + loop.state_size],
+                                          yj, rj, ops)
+            offset += loop.state_size
+            outputs.append(u)
+            raws.append(raw)
+            partials.append(partial)
+        index = {loop.name: j for j, loop in enumerate(self.loops)}
+        commands, saturation = [], {}
+        for a, (name, (low, high)) in enumerate(zip(self.inputs, self.input_limits)):
+            total = 0.0
+            for actuator, loop_name in self.mixing:
+                if actuator == name:
+                    total = total + params[mixing_name(name, loop_name)] * outputs[index[loop_name]]
+            commands.append(ops.clip(total, low, high))
+            saturation[name] = _direction(total, low, high, ops)
+        state_out = []
+        for j, loop in enumerate(self.loops):
+            own = _direction(raws[j], *loop.output_limits, ops)
+            feeds = [(saturation[a], params[mixing_name(a, l)])
+                     for a, l in self.mixing if l == loop.name]
+
+            def blocked(push: Any, own: Any = own, feeds: list = feeds) -> Any:
+                out = own * push > 0
+                for direction, weight in feeds:
+                    out = ops.fmax(out, direction * weight * push > 0)
+                return out
+
+            state_out.extend(loop.advance(params, partials[j], ys[j], rs[j], blocked, ops))
+        return ops.pack(commands), ops.pack(state_out)

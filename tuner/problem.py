@@ -1,0 +1,219 @@
+"""Build a spec into a Problem: plant, controller, scenarios, objective and space.
+
+A Problem evaluates K candidates over all S scenarios in one batched simulation
+with rows ordered scenario-major (row ``s * K + k`` is candidate k in scenario s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import plants
+from objectives.metrics import METRICS
+from objectives.specs import Assessment, Channel, Constraint, assess
+from tuner.controllers.loops import LoopController, mixing_name
+from tuner.controllers.pid import PIDLoop
+from tuner.errors import SpecError
+from tuner.signals import Signal
+from tuner.simulate import Schedule, Trace, simulate
+from tuner.space import Parameter, Space
+from tuner.spec import Spec, Tunable, read_gains_file
+
+__all__ = ["Problem", "build", "REPORT_METRICS"]
+
+#: Metrics every report shows for each controlled signal (seed 001's Tables III/IV).
+REPORT_METRICS = ("rise_time", "settling_time", "overshoot", "peak_error",
+                  "steady_state_error", "iae", "itae", "effort", "peak_abs", "saturation_time")
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything one tuning run needs, built from a spec.
+
+    Attributes
+    ----------
+    spec
+        The spec it came from.
+    plant
+        The plant with the spec's parameters (scenario overrides applied per row).
+    controller
+        The loop controller.
+    space
+        The tunable parameters.
+    values
+        Every controller parameter's spec value (a tunable's initial value or the
+        middle of its range).
+    schedule
+        References and disturbances of the S scenarios on the sample grid.
+    measured
+        ``(L,)`` state index each loop measures.
+    constraints
+        Every scenario's constraints.
+    """
+
+    spec: Spec
+    plant: Any
+    controller: LoopController
+    space: Space
+    values: dict[str, float]
+    schedule: Schedule
+    measured: np.ndarray
+    constraints: tuple[Constraint, ...]
+
+    @property
+    def n_scenarios(self) -> int:
+        return len(self.spec.scenarios)
+
+    def candidate_values(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Unit-cube batch ``(K, dim)`` to every controller parameter, ``(K,)`` each."""
+        z = np.atleast_2d(z)
+        out = {name: np.full(z.shape[0], v) for name, v in self.values.items()}
+        out.update(self.space.decode(z))
+        return out
+
+    def baseline_values(self) -> dict[str, float]:
+        """Parameter values of the spec's baseline gains file (spec values elsewhere)."""
+        if self.spec.baseline is None:
+            raise SpecError("baseline", "the spec names no baseline gains file")
+        return {**self.values, **read_gains_file(self.spec.baseline, tuple(self.values))}
+
+    def simulate(self, values: dict[str, Any]) -> Trace:
+        """Simulate K candidates (``(K,)`` arrays or scalars per parameter) on every scenario."""
+        k = _batch_size(values)
+        s = self.n_scenarios
+        rows = np.repeat(np.arange(s), k)
+        params = {n: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), s)
+                  for n, v in values.items()}
+        x0 = np.array([[sc.x0.get(name, 0.0) for name in self.plant.state_names]
+                       for sc in self.spec.scenarios])[rows]
+        schedule = dataclasses.replace(self.schedule, rows=rows)
+        return simulate(self._plant_rows(rows), self.controller, params, x0, self.measured,
+                        schedule)
+
+    def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = ()) -> Assessment:
+        """Metrics, constraints and loss for the candidates of ``trace``."""
+        k = trace.x.shape[0] // self.n_scenarios
+        channels, scenarios = self._channels(k)
+        cost_terms = tuple((sc.name, term.signal, term.metric, term.weight)
+                           for term in self.spec.cost for sc in self.spec.scenarios
+                           if term.scenario in (None, sc.name))
+        return assess(trace, channels, self.constraints, cost_terms, scenarios,
+                      self.controller.dt, extra_metrics)
+
+    def evaluate(self, values: dict[str, Any],
+                 extra_metrics: tuple[str, ...] = ()) -> tuple[Trace, Assessment]:
+        trace = self.simulate(values)
+        return trace, self.assess(trace, extra_metrics)
+
+    def loss(self, z: np.ndarray) -> np.ndarray:
+        """The optimisers' objective: unit-cube batch ``(K, dim)`` to losses ``(K,)``."""
+        return self.evaluate(self.candidate_values(z))[1].loss
+
+    def scenario_plant(self, index: int) -> Any:
+        """The plant with scenario ``index``'s parameter overrides."""
+        return dataclasses.replace(self.plant, **self.spec.scenarios[index].params)
+
+    # --- internals ----------------------------------------------------------------------
+    def _plant_rows(self, rows: np.ndarray) -> Any:
+        overridden = sorted({p for sc in self.spec.scenarios for p in sc.params})
+        changes = {}
+        for name in overridden:
+            per_scenario = np.array([sc.params.get(name, getattr(self.plant, name))
+                                     for sc in self.spec.scenarios])
+            changes[name] = per_scenario[rows]
+        return dataclasses.replace(self.plant, **changes)
+
+    def _channels(self, k: int) -> tuple[dict[tuple[str, str], Channel],
+                                          dict[str, tuple[slice, float]]]:
+        dt = self.controller.dt
+        measures = [loop.measure for loop in self.spec.controller.loops]
+        channels: dict[tuple[str, str], Channel] = {}
+        scenarios: dict[str, tuple[slice, float]] = {}
+        for s, sc in enumerate(self.spec.scenarios):
+            rows = slice(s * k, (s + 1) * k)
+            end = int(round(sc.duration / dt)) + 1
+            scenarios[sc.name] = (rows, sc.duration)
+            given = {ch.signal: ch for ch in sc.channels}
+            wanted = list(dict.fromkeys(
+                [ch.signal for ch in sc.channels] + measures
+                + list(self.plant.input_names)
+                + [t.signal for t in self.spec.cost if t.scenario in (None, sc.name)]))
+            for signal in wanted:
+                ch = given.get(signal)
+                scale = ch.scale if ch else None
+                band = ch.band if ch else 0.02
+                if signal in self.plant.input_names:
+                    a = self.plant.input_names.index(signal)
+                    channels[(sc.name, signal)] = Channel(
+                        sc.name, signal, rows, a, "input", None, slice(0, end),
+                        limits=self.spec.plant.input_limits[signal])
+                    continue
+                ref = measures.index(signal) if signal in measures else None
+                start = sc.references.get(signal, Signal.constant(0.0)).start
+                begin = min(int(round(start / dt)), end - 2)
+                channels[(sc.name, signal)] = Channel(
+                    sc.name, signal, rows, self.plant.state_names.index(signal), "response",
+                    ref, slice(begin, end), scale, band)
+        return channels, scenarios
+
+
+def build(spec: Spec) -> Problem:
+    """Turn a loaded spec into a Problem."""
+    cls = plants.plant_class(spec.plant.id)
+    plant = cls(**spec.plant.params)
+    cs = spec.controller
+    loops = tuple(PIDLoop(l.name, cs.dt, l.derivative_filter, l.derivative_on, l.output_limits)
+                  for l in cs.loops)
+    mixing = tuple((a, loop) for a in plant.input_names for loop in cs.mixing.get(a, {}))
+    controller = LoopController(
+        dt=cs.dt, loops=loops, measured=tuple(l.measure for l in cs.loops),
+        inputs=plant.input_names, mixing=mixing,
+        input_limits=tuple(spec.plant.input_limits[a] for a in plant.input_names))
+
+    declared: dict[str, Any] = {}
+    for l in cs.loops:
+        for g, v in l.gains.items():
+            declared[f"{l.name}.{g}"] = v
+    for a, loop in mixing:
+        declared[mixing_name(a, loop)] = cs.mixing[a][loop]
+    parameters = []
+    values = {}
+    for name, v in declared.items():
+        if isinstance(v, Tunable):
+            p = Parameter(name, v.low, v.high, v.log, v.initial)
+            parameters.append(p)
+            values[name] = float(p.decode(np.array(0.5)) if v.initial is None else v.initial)
+        else:
+            values[name] = float(v)
+
+    dt = cs.dt
+    substeps = int(round(dt / spec.dt))
+    n = int(round(max(sc.duration for sc in spec.scenarios) / dt))
+    t = np.arange(n + 1) * dt
+    refs = np.stack([np.stack([sc.references.get(l.measure, Signal.constant(0.0))(t)
+                               for l in cs.loops], axis=-1) for sc in spec.scenarios], axis=1)
+    t_sub = (t[:-1, None] + np.arange(substeps)[None, :] * spec.dt)
+    dist = np.stack([np.stack([sc.disturbances.get(d, Signal.constant(0.0))(t_sub)
+                               for d in plant.disturbance_names], axis=-1)
+                     for sc in spec.scenarios], axis=2)
+    schedule = Schedule(t, refs, dist, np.zeros(0, dtype=int))
+    measured = np.array([plant.state_names.index(l.measure) for l in cs.loops])
+    constraints = tuple(Constraint(sc.name, ch.signal, metric, bound)
+                        for sc in spec.scenarios for ch in sc.channels
+                        for metric, bound in ch.bounds.items())
+    return Problem(spec, plant, controller, Space(tuple(parameters)), values, schedule,
+                   measured, constraints)
+
+
+def _batch_size(values: dict[str, Any]) -> int:
+    sizes = {np.size(v) for v in values.values()} - {1}
+    if len(sizes) > 1:
+        raise ValueError(f"parameter arrays of different lengths: {sorted(sizes)}")
+    return sizes.pop() if sizes else 1
+
+
+assert set(REPORT_METRICS) <= set(METRICS)

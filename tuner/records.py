@@ -1,0 +1,113 @@
+"""Run records on disk, all text and all written atomically (temporary file, then rename).
+
+A run directory holds ``spec.yaml`` (the resolved spec), ``gains.yaml``,
+``history.jsonl`` (a line per generation), ``summary.json``, ``report.md`` and
+``traces/*.csv``. Non-finite numbers (a settling time that never comes) are
+written as JSON ``null``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import tempfile
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "write_text", "write_gains", "append_history", "write_json", "write_traces",
+    "package_versions", "new_run_dir", "plain",
+]
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a reader sees the old file or the new one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def plain(value: Any) -> Any:
+    """NumPy scalars and arrays to Python data; non-finite floats to None."""
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer, int)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
+
+
+def write_gains(path: Path, gains: dict[str, float], header: str) -> None:
+    """A gains file ``gains: {loop.gain: value}`` that ``evaluate --gains`` loads.
+
+    ``header`` becomes comment lines at the top (what produced the file, sign convention).
+    """
+    comments = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    body = yaml.safe_dump({"gains": {k: float(v) for k, v in gains.items()}},
+                          sort_keys=False)
+    write_text(path, comments + body)
+
+
+def append_history(path: Path, record: dict[str, Any]) -> None:
+    """Append one JSON line (the journal is append-only)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as handle:
+        handle.write(json.dumps(plain(record), allow_nan=False) + "\n")
+        handle.flush()
+        os.fsync(handle.fileno())
+
+
+def write_traces(path: Path, t: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+    """A CSV of time (s) and the named columns, one row per sample."""
+    names = ["t"] + list(columns)
+    data = np.column_stack([t] + [np.asarray(c) for c in columns.values()])
+    lines = [",".join(names)]
+    lines += [",".join(f"{v:.9g}" for v in row) for row in data]
+    write_text(path, "\n".join(lines) + "\n")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a result depends on."""
+    out = {"python": platform.python_version()}
+    for name in ("tuner", "numpy", "scipy", "casadi", "cma", "PyYAML"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def new_run_dir(root: Path, name: str) -> Path:
+    """``root/<name>-<UTC timestamp>``, made unique with a suffix if it exists."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    base = root / f"{name}-{stamp}"
+    path, i = base, 1
+    while path.exists():
+        path = Path(f"{base}-{i}")
+        i += 1
+    path.mkdir(parents=True)
+    return path

@@ -1,0 +1,91 @@
+"""Reference and disturbance signals of time: constant, step, ramp, pulse, and sums."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tuner.reader import Node
+
+__all__ = ["Signal", "read_signal"]
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A piecewise signal ``s(t)``, the sum of its parts.
+
+    Attributes
+    ----------
+    parts
+        Tuples ``(kind, at, value, duration, slope)``; ``kind`` is ``constant``,
+        ``step`` (``value`` from ``at`` on), ``ramp`` (``slope * (t - at)`` from ``at``
+        on, held after ``duration`` when it is finite) or ``pulse`` (``value`` during
+        ``[at, at + duration)``). Times in s; value and slope in the signal's units.
+    """
+
+    parts: tuple[tuple[str, float, float, float, float], ...]
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """Values at times ``t`` (s), an array of the same shape."""
+        t = np.asarray(t, dtype=float)
+        out = np.zeros_like(t)
+        for kind, at, value, duration, slope in self.parts:
+            if kind == "constant":
+                out = out + value
+            elif kind == "step":
+                out = out + np.where(t >= at, value, 0.0)
+            elif kind == "pulse":
+                out = out + np.where((t >= at) & (t < at + duration), value, 0.0)
+            else:  # ramp
+                out = out + slope * np.clip(t - at, 0.0, duration)
+        return out
+
+    @property
+    def start(self) -> float:
+        """Time of the first change (s); 0 for a constant. Metrics are measured from here."""
+        times = [at for kind, at, *_ in self.parts if kind != "constant"]
+        return min(times) if times else 0.0
+
+    @staticmethod
+    def constant(value: float) -> "Signal":
+        return Signal((("constant", 0.0, float(value), np.inf, 0.0),))
+
+
+_KEYS = {
+    "constant": ("type", "value"),
+    "step": ("type", "at", "value"),
+    "pulse": ("type", "at", "value", "duration"),
+    "ramp": ("type", "at", "slope", "duration"),
+}
+
+
+def read_signal(node: Node) -> Signal:
+    """Read a signal: a number, a mapping with ``type``, or a list of those (summed).
+
+    Examples
+    --------
+    ``1.0`` | ``{type: step, at: 0, value: 1}`` | ``{type: pulse, at: 1, duration: 1, value: 80}``
+    | ``{type: ramp, at: 0, slope: 0.5, duration: 2}``
+    """
+    if isinstance(node.value, list):
+        parts = tuple(p for item in node.elements() for p in read_signal(item).parts)
+        if not parts:
+            raise node.fail("expected at least one signal")
+        return Signal(parts)
+    if not node.is_mapping():
+        return Signal.constant(node.number())
+    kind = node.get("type").string(tuple(_KEYS))
+    node.done(_KEYS[kind])
+    at = node.get("at", 0.0).number(nonnegative=True)
+    value = node.get("value", 0.0).number() if "value" in _KEYS[kind] else 0.0
+    slope = node.get("slope").number() if kind == "ramp" else 0.0
+    if kind == "pulse":
+        duration = node.get("duration").number(positive=True)
+    elif kind == "ramp":
+        duration = node.get("duration", float("inf")).extended_number()
+        if duration <= 0:
+            raise node.get("duration").fail("expected a positive duration")
+    else:
+        duration = float("inf")
+    return Signal(((kind, at, value, duration, slope),))

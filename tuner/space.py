@@ -1,0 +1,73 @@
+"""Named, bounded parameters <-> the unit cube the optimisers search.
+
+A linear parameter maps ``z in [0, 1]`` to ``low + z (high - low)``; a log
+parameter maps ``z`` to ``sign * exp(log|low| + z (log|high| - log|low|))`` so it
+searches magnitudes evenly (bounds of one sign).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Parameter", "Space"]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One searched parameter: ``name`` (``loop.gain``), bounds, scale, start value."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = False
+    initial: float | None = None
+
+    def _ends(self) -> tuple[float, float]:
+        if self.log:
+            return float(np.log(abs(self.low))), float(np.log(abs(self.high)))
+        return self.low, self.high
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        """Unit-cube coordinates (any shape) to values in the parameter's units."""
+        a, b = self._ends()
+        v = a + np.clip(z, 0.0, 1.0) * (b - a)
+        if self.log:
+            return np.sign(self.low) * np.exp(v)
+        return v
+
+    def encode(self, value: np.ndarray | float) -> np.ndarray:
+        """Values to unit-cube coordinates, clipped to [0, 1]."""
+        a, b = self._ends()
+        v = np.log(np.abs(value)) if self.log else np.asarray(value, dtype=float)
+        return np.clip((v - a) / (b - a), 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Space:
+    """An ordered set of named parameters."""
+
+    parameters: tuple[Parameter, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def dim(self) -> int:
+        return len(self.parameters)
+
+    def decode(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """A batch ``(K, dim)`` of unit vectors to ``{name: (K,) values}``."""
+        z = np.atleast_2d(z)
+        return {p.name: p.decode(z[:, i]) for i, p in enumerate(self.parameters)}
+
+    def encode(self, values: dict[str, float]) -> np.ndarray:
+        """Named values to one unit vector ``(dim,)``."""
+        return np.array([float(p.encode(values[p.name])) for p in self.parameters])
+
+    def start(self) -> np.ndarray:
+        """The unit vector of the initial values (the middle where none is given)."""
+        return np.array([0.5 if p.initial is None else float(p.encode(p.initial))
+                         for p in self.parameters])

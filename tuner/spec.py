@@ -1,0 +1,437 @@
+"""YAML spec -> frozen dataclasses; unknown keys and bad values fail with a dotted path.
+
+Only ``yaml.safe_load`` is used. Every check that needs the plant (state, input and
+parameter names) happens here too, so a spec that loads can be built and run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import plants
+from objectives.metrics import METRICS
+from tuner.errors import SpecError
+from tuner.reader import Node
+from tuner.signals import Signal, read_signal
+
+__all__ = [
+    "Tunable", "LoopSpec", "ControllerSpec", "PlantSpec", "ChannelSpec", "ScenarioSpec",
+    "CostTerm", "OptimiserSpec", "Spec", "load", "load_text", "read_gains_file",
+]
+
+LOOP_TYPES = ("pid",)
+PID_GAINS = ("kp", "ki", "kd")
+
+
+@dataclass(frozen=True)
+class Tunable:
+    """A parameter the optimiser searches, within ``[low, high]``.
+
+    ``initial`` is where the search starts (None: the middle of the range); ``log``
+    searches the magnitude on a log scale (both bounds of one sign, neither zero).
+    """
+
+    low: float
+    high: float
+    initial: float | None = None
+    log: bool = False
+
+
+Value = float | Tunable
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """One feedback loop: measures ``measure`` against its reference.
+
+    ``gains`` maps ``kp`` (output units per signal unit), ``ki`` (per signal unit
+    second) and ``kd`` (output units s per signal unit) to a value or a Tunable.
+    ``derivative_filter`` is the derivative's first-order time constant, s;
+    ``derivative_on`` is ``error`` or ``measurement``; ``output_limits`` clamp the
+    loop's own output (output units).
+    """
+
+    name: str
+    type: str
+    measure: str
+    gains: dict[str, Value]
+    derivative_filter: float
+    derivative_on: str
+    output_limits: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Named loops sampled every ``dt`` (s), mixed into the plant's inputs.
+
+    ``mixing[input][loop]`` is the weight of the loop's output in that input.
+    """
+
+    dt: float
+    loops: tuple[LoopSpec, ...]
+    mixing: dict[str, dict[str, Value]]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Plant id, parameter overrides, and actuator limits per input (input units)."""
+
+    id: str
+    params: dict[str, float]
+    input_limits: dict[str, tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """Constraints ``metric <= bound`` on one signal of one scenario.
+
+    ``scale`` (signal units) is what relative metrics divide by; None means the size
+    of the move ``|r_final - y0|``. ``band`` is the settling band as a fraction of
+    the scale.
+    """
+
+    signal: str
+    bounds: dict[str, float]
+    scale: float | None
+    band: float
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """One closed-loop experiment of ``duration`` seconds."""
+
+    name: str
+    duration: float
+    x0: dict[str, float]
+    references: dict[str, Signal]
+    disturbances: dict[str, Signal]
+    params: dict[str, float]
+    channels: tuple[ChannelSpec, ...]
+
+
+@dataclass(frozen=True)
+class CostTerm:
+    """``weight * metric(signal)``, summed over the named scenario (None: all)."""
+
+    metric: str
+    signal: str
+    weight: float
+    scenario: str | None
+
+
+@dataclass(frozen=True)
+class OptimiserSpec:
+    """Optimiser name, budget in simulations (candidates), and its options."""
+
+    name: str
+    budget: int
+    options: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A whole tuning job."""
+
+    name: str
+    description: str
+    seed: int
+    plant: PlantSpec
+    dt: float
+    controller: ControllerSpec
+    scenarios: tuple[ScenarioSpec, ...]
+    cost: tuple[CostTerm, ...]
+    optimiser: OptimiserSpec
+    baseline: Path | None
+    baseline_label: str
+    source: Path | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved spec as plain data (for run records)."""
+        return _plain(dataclasses.asdict(self))
+
+
+def load(path: str | Path) -> Spec:
+    """Read a spec file; raises SpecError (``path: message``) on any bad input."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SpecError("", f"cannot read {path}: {exc.strerror}") from None
+    return load_text(text, source=path)
+
+
+def load_text(text: str, source: Path | None = None) -> Spec:
+    """Read a spec from YAML text."""
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise SpecError("", f"not valid YAML{where}") from None
+    root = Node(document).mapping()
+    plant = _plant(root.get("plant"))
+    plant_cls = plants.plant_class(plant.id)
+    controller = _controller(root.get("controller"), plant_cls)
+    scenarios = tuple(_scenario(n, plant_cls, controller)
+                      for n in _nonempty(root.get("scenarios")))
+    _unique([s.name for s in scenarios], root.get("scenarios"), "scenario")
+    dt = root.get("simulation").get("dt").number(positive=True)
+    root.get("simulation").done(("dt",))
+    if controller.dt < dt * (1 - 1e-9) or abs(controller.dt / dt - round(controller.dt / dt)) > 1e-6:
+        raise root.get("controller").get("dt").fail(
+            f"expected a whole multiple of simulation.dt ({dt:g} s)")
+    for node, scenario in zip(root.get("scenarios").elements(), scenarios):
+        if controller.dt > scenario.duration:
+            raise node.get("duration").fail(
+                f"shorter than the controller's sample time ({controller.dt:g} s)")
+    signals = _signal_names(plant_cls, controller)
+    objective = root.get("objective", {})
+    cost = tuple(_cost(n, signals, scenarios) for n in objective.get("cost", []).elements())
+    if root.has("objective"):
+        objective.done()
+    baseline_node = root.get("baseline", {})
+    baseline = None
+    label = "baseline"
+    if root.has("baseline"):
+        baseline_node.mapping()
+        rel = Path(baseline_node.get("gains").string())
+        base_dir = source.parent if source is not None else Path.cwd()
+        baseline = rel if rel.is_absolute() else (base_dir / rel)
+        if not baseline.is_file():
+            raise baseline_node.get("gains").fail(f"no such file: {baseline}")
+        label = baseline_node.get("label", "baseline").string()
+        baseline_node.done()
+    spec = Spec(
+        name=root.get("name", source.stem if source else "spec").string(),
+        description=root.get("description", "").string(),
+        seed=root.get("seed", 0).integer(minimum=0),
+        plant=plant, dt=dt, controller=controller, scenarios=scenarios, cost=cost,
+        optimiser=_optimiser(root.get("optimiser", {})),
+        baseline=baseline, baseline_label=label, source=source,
+    )
+    root.done()
+    return spec
+
+
+def read_gains_file(path: Path, names: tuple[str, ...]) -> dict[str, float]:
+    """Read a gains file (``gains: {loop.gain: value}``), checking every name."""
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise SpecError("", f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError:
+        raise SpecError("", f"{path}: not valid YAML") from None
+    root = Node(document, str(path)).mapping()
+    out = {}
+    for key, node in root.get("gains").items():
+        if key not in names:
+            raise SpecError(node.path, f"unknown parameter; known: {', '.join(names)}")
+        out[key] = node.number()
+    root.done()
+    return out
+
+
+# --- sections ---------------------------------------------------------------------------
+
+def _plant(node: Node) -> PlantSpec:
+    plant_id = node.get("id").string(tuple(plants.PLANTS))
+    cls = plants.plant_class(plant_id)
+    known = plants.parameter_names(cls)
+    params = {}
+    for key, child in node.get("params", {}).items():
+        if key not in known:
+            raise SpecError(child.path, f"unknown parameter of {plant_id}; known: {', '.join(known)}")
+        default = getattr(cls, key)
+        params[key] = child.string() if isinstance(default, str) else child.number()
+    limits = {}
+    for key, child in node.get("input_limits", {}).items():
+        if key not in cls.input_names:
+            raise SpecError(child.path, f"unknown input; inputs: {', '.join(cls.input_names)}")
+        limits[key] = child.interval()
+    node.done()
+    try:
+        cls(**params)
+    except ValueError as exc:
+        raise node.get("params").fail(str(exc)) from None
+    full = {name: limits.get(name, (-math.inf, math.inf)) for name in cls.input_names}
+    return PlantSpec(plant_id, params, full)
+
+
+def _value(node: Node) -> Value:
+    """A number (fixed) or ``{bounds: [lo, hi], initial: v, log: bool}`` (tunable)."""
+    if not node.is_mapping():
+        return node.number()
+    low, high = node.get("bounds").interval()
+    if not (math.isfinite(low) and math.isfinite(high)):
+        raise node.get("bounds").fail("bounds must be finite")
+    log = node.get("log", False).value
+    if not isinstance(log, bool):
+        raise node.get("log").fail("expected true or false")
+    if log and not (low > 0 or high < 0):
+        raise node.get("bounds").fail("a log scale needs bounds of one sign, not spanning 0")
+    initial = None
+    if node.has("initial"):
+        initial = node.get("initial").number()
+        if not low <= initial <= high:
+            raise node.get("initial").fail(f"outside the bounds [{low:g}, {high:g}]")
+    node.done()
+    return Tunable(low, high, initial, log)
+
+
+def _controller(node: Node, plant_cls: type) -> ControllerSpec:
+    dt = node.get("dt").number(positive=True)
+    loops = tuple(_loop(n, plant_cls) for n in _nonempty(node.get("loops")))
+    _unique([loop.name for loop in loops], node.get("loops"), "loop")
+    names = [loop.name for loop in loops]
+    mixing: dict[str, dict[str, Value]] = {}
+    for actuator, row in node.get("mixing").items():
+        if actuator not in plant_cls.input_names:
+            raise SpecError(row.path, f"unknown input; inputs: {', '.join(plant_cls.input_names)}")
+        mixing[actuator] = {}
+        for loop_name, weight in row.items():
+            if loop_name not in names:
+                raise SpecError(weight.path, f"unknown loop; loops: {', '.join(names)}")
+            mixing[actuator][loop_name] = _value(weight)
+    for loop in loops:
+        if not any(loop.name in row for row in mixing.values()):
+            raise node.get("mixing").fail(f"loop {loop.name!r} drives no input")
+    node.done()
+    return ControllerSpec(dt, loops, mixing)
+
+
+def _loop(node: Node, plant_cls: type) -> LoopSpec:
+    name = node.get("name").string()
+    if not name.isidentifier():
+        raise node.get("name").fail("expected a name of letters, digits and underscores")
+    kind = node.get("type", "pid").string(LOOP_TYPES)
+    measure = node.get("measure").string(plant_cls.state_names)
+    gains = {g: _value(node.get(g, 0.0)) for g in PID_GAINS}
+    tf = node.get("derivative_filter", 0.0).number(nonnegative=True)
+    on = node.get("derivative_on", "error").string(("error", "measurement"))
+    limits = node.get("output_limits").interval() if node.has("output_limits") else (
+        -math.inf, math.inf)
+    node.done()
+    return LoopSpec(name, kind, measure, gains, tf, on, limits)
+
+
+def _scenario(node: Node, plant_cls: type, controller: ControllerSpec) -> ScenarioSpec:
+    name = node.get("name").string()
+    duration = node.get("duration").number(positive=True)
+    x0 = {}
+    for key, child in node.get("x0", {}).items():
+        if key not in plant_cls.state_names:
+            raise SpecError(child.path, f"unknown state; states: {', '.join(plant_cls.state_names)}")
+        x0[key] = child.number()
+    measured = [loop.measure for loop in controller.loops]
+    references = {}
+    for key, child in node.get("references", {}).items():
+        if key not in measured:
+            raise SpecError(child.path, f"no loop measures this; measured: {', '.join(measured)}")
+        references[key] = read_signal(child)
+    disturbances = {}
+    for key, child in node.get("disturbances", {}).items():
+        if key not in plant_cls.disturbance_names:
+            raise SpecError(child.path, "unknown disturbance; disturbances: "
+                            + ", ".join(plant_cls.disturbance_names))
+        disturbances[key] = read_signal(child)
+    params = {}
+    known = plants.parameter_names(plant_cls)
+    for key, child in node.get("params", {}).items():
+        if key not in known or isinstance(getattr(plant_cls, key), str):
+            raise SpecError(child.path, "unknown numeric plant parameter")
+        params[key] = child.number()
+    signals = _signal_names(plant_cls, controller)
+    channels = []
+    for key, child in node.get("specs", {}).items():
+        if key not in signals:
+            raise SpecError(child.path, f"unknown signal; signals: {', '.join(signals)}")
+        channels.append(_channel(key, child, plant_cls, x0, references))
+    node.done()
+    return ScenarioSpec(name, duration, x0, references, disturbances, params, tuple(channels))
+
+
+def _channel(signal: str, node: Node, plant_cls: type, x0: dict[str, float],
+             references: dict[str, Signal]) -> ChannelSpec:
+    bounds = {}
+    scale = node.get("scale").number(positive=True) if node.has("scale") else None
+    band = node.get("band", 0.02).number(positive=True)
+    for key, child in node.items():
+        if key in ("scale", "band"):
+            continue
+        if key not in METRICS:
+            raise SpecError(child.path, f"unknown metric; metrics: {', '.join(METRICS)}")
+        is_input = signal in plant_cls.input_names
+        if (METRICS[key].kind == "input") != is_input:
+            raise SpecError(child.path, f"metric {key!r} does not apply to "
+                            + ("an input" if is_input else "a response"))
+        bounds[key] = child.number()
+    relative = {"rise_time", "settling_time", "overshoot", "steady_state_error"}
+    if scale is None and signal in plant_cls.state_names and relative & set(bounds):
+        ref = references.get(signal, Signal.constant(0.0))
+        move = float(ref(np.array([1e9]))[0]) - x0.get(signal, 0.0)
+        if move == 0.0:
+            raise node.fail("the signal neither steps nor starts off its reference: "
+                            "give 'scale' (signal units) for its relative metrics")
+    return ChannelSpec(signal, bounds, scale, band)
+
+
+def _signal_names(plant_cls: type, controller: ControllerSpec) -> tuple[str, ...]:
+    return tuple(plant_cls.state_names) + tuple(plant_cls.input_names)
+
+
+def _cost(node: Node, signals: tuple[str, ...], scenarios: tuple[ScenarioSpec, ...]) -> CostTerm:
+    metric = node.get("metric").string(tuple(METRICS))
+    signal = node.get("signal").string(signals)
+    weight = node.get("weight", 1.0).number(nonnegative=True)
+    scenario = None
+    if node.has("scenario"):
+        scenario = node.get("scenario").string(tuple(s.name for s in scenarios))
+    node.done()
+    return CostTerm(metric, signal, weight, scenario)
+
+
+def _optimiser(node: Node) -> OptimiserSpec:
+    from tuner.optimisers import OPTIMISERS
+
+    name = node.get("name", "cmaes").string(tuple(OPTIMISERS))
+    budget = node.get("budget", 1000).integer(minimum=1)
+    options = {}
+    for key, child in node.get("options", {}).items():
+        if not isinstance(child.value, (bool, str, int)):
+            child.number()
+        options[key] = child.value
+    node.done()
+    return OptimiserSpec(name, budget, options)
+
+
+def _nonempty(node: Node) -> list[Node]:
+    items = node.elements()
+    if not items:
+        raise node.fail("expected at least one entry")
+    return items
+
+
+def _unique(names: list[str], node: Node, what: str) -> None:
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise SpecError(node.child_path(i) + ".name", f"duplicate {what} name {name!r}")
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+

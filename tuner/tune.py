@@ -1,0 +1,111 @@
+"""One tuning run: search, keep the best on disk as it goes, write the records.
+
+Every generation appends a line to ``history.jsonl`` and rewrites ``best.yaml``
+(the best gains so far), so an interrupted run (Ctrl-C) keeps its best result;
+the records are then written for that best-so-far.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from objectives.specs import INFEASIBLE
+from tuner.errors import SpecError
+from tuner.optimisers import OptimizeResult, get_optimiser
+from tuner.outcome import Outcome, evaluate_outcome
+from tuner.problem import Problem
+from tuner.records import (append_history, package_versions, write_gains, write_json,
+                           write_text)
+from tuner.report import markdown_report
+
+__all__ = ["TuneResult", "tune", "write_records", "baseline_outcome", "SIGN_CONVENTION"]
+
+SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
+                   "mix.<input>.<loop> is the weight of a loop's output in a plant input.")
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What a run found."""
+
+    best: dict[str, float]
+    result: OptimizeResult
+    wall_time_s: float
+    interrupted: bool
+
+
+def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str,
+         options: dict[str, Any], quiet: bool) -> TuneResult:
+    """Search the problem's space, journaling each generation into ``run_dir``."""
+    if problem.space.dim == 0:
+        raise SpecError("controller", "nothing to tune: no parameter has bounds")
+    minimize = get_optimiser(optimiser)
+    rng = np.random.default_rng(seed)
+    history = run_dir / "history.jsonl"
+    start = time.perf_counter()
+    state: dict[str, Any] = {"result": None}
+
+    def callback(result: OptimizeResult) -> None:
+        best = {**problem.values, **{k: float(v[0]) for k, v in
+                                     problem.space.decode(result.x[None, :]).items()}}
+        state["result"] = result
+        feasible = bool(result.fun < INFEASIBLE)
+        append_history(history, {"generation": result.nit, "simulations": result.nfev,
+                                 "best_loss": result.fun, "best_feasible": feasible,
+                                 "wall_time_s": time.perf_counter() - start})
+        write_gains(run_dir / "best.yaml", best,
+                    f"best so far after {result.nfev} simulations (loss {result.fun:.6g})\n"
+                    + SIGN_CONVENTION)
+        if not quiet:
+            print(f"  gen {result.nit:4d}  sims {result.nfev:6d}  best loss {result.fun:.6g}"
+                  f"  {'feasible' if feasible else 'infeasible'}", flush=True)
+
+    interrupted = False
+    x0 = problem.space.start()
+    try:
+        result = minimize(problem.loss, problem.space.dim, budget, rng, x0=x0, callback=callback,
+                          **options)
+    except TypeError as exc:
+        raise SpecError("optimiser.options", str(exc)) from None
+    except KeyboardInterrupt:
+        interrupted = True
+        if state["result"] is None:
+            raise
+        result = dataclasses.replace(state["result"], message="interrupted")
+    best = {**problem.values, **{k: float(v[0]) for k, v in
+                                 problem.space.decode(result.x[None, :]).items()}}
+    return TuneResult(best, result, time.perf_counter() - start, interrupted)
+
+
+def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
+                  run: dict[str, Any], check_lines: list[str], gains: dict[str, float] | None,
+                  header: str) -> None:
+    """``spec.yaml``, ``gains.yaml``, ``summary.json``, ``report.md`` and ``traces/``."""
+    import yaml
+
+    write_text(run_dir / "spec.yaml", yaml.safe_dump(problem.spec.to_dict(), sort_keys=False))
+    if gains is not None:
+        write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
+    for o in outcomes:
+        o.write_traces(problem, run_dir / "traces", _slug(o.label))
+    write_json(run_dir / "summary.json", {
+        **run, "spec": problem.spec.name, "versions": package_versions(),
+        "check": check_lines, "controllers": [o.summary(problem) for o in outcomes]})
+    write_text(run_dir / "report.md", markdown_report(problem, outcomes, run, check_lines))
+
+
+def baseline_outcome(problem: Problem) -> Outcome | None:
+    """The spec's baseline controller evaluated, or None when the spec has none."""
+    if problem.spec.baseline is None:
+        return None
+    return evaluate_outcome(problem, problem.baseline_values(), problem.spec.baseline_label)
+
+
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in label.split(" (")[0]).strip("_") or "run"
