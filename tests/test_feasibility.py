@@ -1,0 +1,177 @@
+"""Tests of tuner.feasibility: can any admissible input meet a scenario?
+
+Robot scenarios use the seed's Table I robot (seed 001_5e3883cd1a86e2ac.txt), both
+motors within +-20 V, 10 s allowed, and the bands theta -> 0 +- 2 % of |theta0| and
+x -> 0 +- 0.02 m (a 2 cm band on position; a looser x band does not change
+feasibility within 10 s, only the minimum time).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from plants.balancing_robot import BalancingRobot
+from tuner.feasibility import RecoveryProblem, check, min_time, solve
+from tuner.ops import NUMPY, Ops
+
+ROBOT = BalancingRobot()
+
+
+def robot_problem(theta0: float, volts: float = 20.0, horizon: float = 10.0,
+                  x_target: float = 0.0) -> RecoveryProblem:
+    """Recover the robot from rest at tilt ``theta0`` (rad) to rest at ``x_target`` (m)."""
+    x0 = np.zeros(6)
+    x0[2] = theta0
+    theta_tol = 0.02 * abs(theta0) if theta0 else 0.01
+    return RecoveryProblem(ROBOT, x0, np.full(2, -volts), np.full(2, volts),
+                           {"theta": (0.0, theta_tol), "x": (x_target, 0.02)}, horizon)
+
+
+def hold_voltage(theta: float, robot: BalancingRobot = ROBOT) -> float:
+    """Voltage on both motors holding the robot at rest-speed tilt ``theta`` (theta'' = 0), V.
+
+    From the two Lagrange equations with x' = theta' = 0 and theta'' = 0:
+    tau (alpha + Mp l cos(theta) / r) = alpha Mp g l sin(theta), tau = 2 (km / R) V.
+    """
+    alpha = 2 * robot.Mw + 2 * robot.Jw / robot.r**2 + robot.Mp
+    torque = (alpha * robot.Mp * robot.g * robot.l * math.sin(theta)
+              / (alpha + robot.Mp * robot.l * math.cos(theta) / robot.r))
+    return torque * robot.R / (2 * robot.km)
+
+
+@dataclass(frozen=True)
+class DoubleIntegrator:
+    """x'' = u: the toy plant whose minimum time to rest is known (bang-bang)."""
+
+    state_names: ClassVar[tuple[str, ...]] = ("x", "v")
+    state_units: ClassVar[tuple[str, ...]] = ("m", "m/s")
+    input_names: ClassVar[tuple[str, ...]] = ("u",)
+    input_units: ClassVar[tuple[str, ...]] = ("m/s^2",)
+    disturbance_names: ClassVar[tuple[str, ...]] = ()
+    state_limits: ClassVar[dict[str, tuple[float, float]]] = {}
+
+    def dynamics(self, x: Any, u: Any, d: Any, ops: Ops) -> Any:
+        """``[x', v'] = [v, u]``."""
+        _, velocity = ops.unpack(x)
+        (acceleration,) = ops.unpack(u)
+        return ops.pack([velocity, acceleration])
+
+
+@pytest.fixture(scope="module")
+def half_rad_report():
+    """The seed's own scenario: recover from 0.5 rad with |V| <= 20 V in 10 s."""
+    return check(robot_problem(0.5))
+
+
+def test_hold_voltage_matches_reference() -> None:
+    # plants.md: holding 0.5 rad needs at least 43 V; with 20 V at most 0.237 rad is held.
+    assert hold_voltage(0.5) == pytest.approx(43.1, abs=0.1)
+    assert brentq(lambda th: hold_voltage(th) - 20.0, 0.0, 1.0) == pytest.approx(0.237, abs=1e-3)
+
+
+@pytest.mark.slow
+def test_half_rad_is_infeasible(half_rad_report) -> None:
+    assert not half_rad_report.feasible
+    assert half_rad_report.min_time is None
+    assert half_rad_report.state == "theta"
+    assert half_rad_report.lines()[0].startswith(
+        "infeasible: no input within +-20 V recovers theta = 0.5 rad within 10 s")
+
+
+@pytest.mark.slow
+def test_largest_recoverable_tilt(half_rad_report) -> None:
+    # Recovery needs more than holding, so it cannot exceed the 20 V hold limit
+    # (0.237 rad, plus the 0.01 rad bisection width); plants.md: 0.20 recovers, 0.25 not.
+    recoverable = half_rad_report.largest_recoverable
+    assert 0.20 <= recoverable <= 0.25
+    assert recoverable <= brentq(lambda th: hold_voltage(th) - 20.0, 0.0, 1.0) + 0.01
+
+
+@pytest.mark.slow
+def test_voltage_needed_for_half_rad(half_rad_report) -> None:
+    # Lower bound: below the hold voltage (43.1 V) theta'' > 0 at t = 0 and the tilt
+    # only grows (the back-EMF, 0.12 V per m/s, cannot make up for it). Just above
+    # it the body leaves the unstable hold equilibrium towards upright at about
+    # 13 1/s, so 10 s need only a little more: we find 43.2 V, and an independent
+    # solve_ivp run at a constant 43.5 V tilts the body back (0.5 -> 0.24 rad in
+    # 0.4 s). plants.md's "about 60 V" is not reproduced; the brief's [45, 80] V
+    # band would wrongly reject the physically right answer, so the band here is
+    # [hold voltage, hold voltage + 10 %].
+    low, high = half_rad_report.required_inputs
+    needed = float(high.max())
+    assert np.allclose(low, -high)
+    assert hold_voltage(0.5) <= needed <= 1.1 * hold_voltage(0.5)
+
+
+def test_constant_hold_voltage_tilts_back() -> None:
+    # The physics behind the number above, by an independent integrator.
+    def rate(volts: float):
+        return lambda t, x: ROBOT.dynamics(x[None], np.full((1, 2), volts),
+                                           np.zeros((1, 3)), NUMPY)[0]
+    x0 = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+    above = solve_ivp(rate(43.5), (0.0, 0.4), x0, rtol=1e-10, atol=1e-12).y[2, -1]
+    below = solve_ivp(rate(42.5), (0.0, 0.4), x0, rtol=1e-10, atol=1e-12).y[2, -1]
+    assert above < 0.3 and below > 0.7
+
+
+def test_small_tilt_recovery_resimulated_with_solve_ivp() -> None:
+    # Open loop the found inputs cannot be replayed: the unstable pole (+13.1 1/s)
+    # turns integration differences into a fall within about 1 s. The result's LQR
+    # gains (applied at the nodes, sample and hold, clipped) make the replay well
+    # posed; the applied input is still admissible.
+    problem = robot_problem(0.2)
+    result = solve(problem)
+    assert result.feasible, result.status
+    x = problem.x0.copy()
+    for k in range(problem.intervals):
+        u = np.clip(result.u[k] + result.gain[k] @ (x - result.x[k]),
+                    problem.input_low, problem.input_high)
+        x = solve_ivp(lambda t, s, u=u: ROBOT.dynamics(s[None], u[None], np.zeros((1, 3)),
+                                                       NUMPY)[0],
+                      (result.t[k], result.t[k + 1]), x, method="DOP853",
+                      rtol=1e-10, atol=1e-12).y[:, -1]
+        assert abs(x[2]) < math.pi / 2
+    for name, (value, tol) in problem.targets.items():
+        assert abs(x[ROBOT.state_names.index(name)] - value) <= tol, name
+
+
+def test_small_tilt_check_reports_min_time() -> None:
+    report = check(robot_problem(0.2))
+    assert report.feasible
+    assert 0.3 < report.min_time < 2.0
+    assert report.lines()[1].startswith("minimum time to rest inside the targets")
+
+
+def test_position_step_is_feasible() -> None:
+    result = solve(robot_problem(0.0, x_target=1.0))
+    assert result.feasible, result.status
+    assert result.x[-1, 0] == pytest.approx(1.0, abs=0.02)
+
+
+def test_min_time_grows_with_tighter_limit() -> None:
+    fast = min_time(robot_problem(0.1, volts=20.0), tol=0.01)
+    slow = min_time(robot_problem(0.1, volts=10.0), tol=0.01)
+    assert fast is not None and slow is not None
+    assert slow >= fast
+
+
+def test_double_integrator_bang_bang_time() -> None:
+    # From x = 1 at rest to x = 0 +- 0.01 at rest with |u| <= 1: accelerate then
+    # brake, T = 2 sqrt(0.99) = 1.99 s (2 s exactly for a zero band).
+    problem = RecoveryProblem(DoubleIntegrator(), np.array([1.0, 0.0]), np.array([-1.0]),
+                              np.array([1.0]), {"x": (0.0, 0.01)}, horizon=5.0)
+    assert min_time(problem, tol=0.02) == pytest.approx(2.0, abs=0.05)
+
+
+def test_double_integrator_infeasible_when_too_short() -> None:
+    problem = RecoveryProblem(DoubleIntegrator(), np.array([1.0, 0.0]), np.array([-1.0]),
+                              np.array([1.0]), {"x": (0.0, 0.01)}, horizon=1.8)
+    assert not solve(problem).feasible
+    assert min_time(problem) is None
