@@ -1,0 +1,173 @@
+"""The command line end to end, into temporary folders."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tuner.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
+PAPER_GAINS = ROOT / "configs" / "gains" / "nasir2013_paper.yaml"
+
+
+def small_spec(tmp_path: Path, **changes: object) -> Path:
+    """The shipped main config, shortened (3 s scenarios, a small budget)."""
+    spec = yaml.safe_load(CONFIG.read_text())
+    for scenario in spec["scenarios"]:
+        scenario["duration"] = 3
+        for channel in scenario["specs"].values():
+            channel.pop("settling_time", None)
+    spec["optimiser"] = {"name": "cmaes", "budget": 48, "options": {"popsize": 16}}
+    spec["baseline"]["gains"] = str(PAPER_GAINS)
+    spec.update(changes)
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tuner", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+
+
+def test_tune_writes_every_record_and_gains_load_in_evaluate(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path)
+    out = tmp_path / "run"
+    status = main(["tune", str(spec), "--out", str(out), "--skip-check", "--quiet"])
+    assert status in (0, 1)
+    for name in ("spec.yaml", "gains.yaml", "best.yaml", "history.jsonl", "summary.json",
+                 "report.md"):
+        assert (out / name).is_file(), name
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [h["simulations"] for h in history] == [16, 32, 48]
+    assert all(b["best_loss"] <= a["best_loss"] for a, b in zip(history, history[1:]))
+    summary = json.loads((out / "summary.json").read_text())
+    assert [c["label"] for c in summary["controllers"]] == ["paper (Ziegler-Nichols)", "tuned"]
+    tuned = summary["controllers"][1]
+    for c in tuned["constraints"]:
+        assert c["pass"] == (c["value"] is not None and c["value"] <= c["bound"])
+        if c["value"] is not None:
+            assert c["margin"] == pytest.approx(c["bound"] - c["value"])
+    assert summary["seed"] == 1 and "numpy" in summary["versions"]
+    report = (out / "report.md").read_text()
+    assert "paper (Ziegler-Nichols)" in report and "| Overshoot (%) |" in report
+    traces = sorted(p.name for p in (out / "traces").iterdir())
+    assert traces == ["paper_recover.csv", "paper_step.csv", "tuned_recover.csv",
+                      "tuned_step.csv"]
+    header = (out / "traces" / "tuned_step.csv").read_text().splitlines()[0].split(",")
+    assert header == ["t", "x", "x_dot", "theta", "theta_dot", "delta", "delta_dot",
+                      "VL", "VR", "x_ref", "theta_ref"]
+
+    again = tmp_path / "again"
+    status = main(["evaluate", str(spec), "--gains", str(out / "gains.yaml"),
+                   "--out", str(again)])
+    evaluated = json.loads((again / "summary.json").read_text())["controllers"][0]
+    assert evaluated["feasible"] == tuned["feasible"]
+    assert status == (0 if tuned["feasible"] else 1)
+    for a, b in zip(evaluated["constraints"], tuned["constraints"]):
+        assert a["value"] == b["value"]
+
+
+def test_same_seed_gives_bit_identical_gains(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path)
+    gains = []
+    for name in ("a", "b"):
+        main(["tune", str(spec), "--out", str(tmp_path / name), "--skip-check", "--quiet"])
+        gains.append((tmp_path / name / "gains.yaml").read_text().split("gains:")[1])
+    assert gains[0] == gains[1]
+    main(["tune", str(spec), "--out", str(tmp_path / "c"), "--skip-check", "--quiet",
+          "--seed", "7"])
+    assert (tmp_path / "c" / "gains.yaml").read_text().split("gains:")[1] != gains[0]
+
+
+def test_paper_gains_fall_in_evaluate(tmp_path: Path) -> None:
+    status = main(["evaluate", str(CONFIG), "--gains", str(PAPER_GAINS),
+                   "--out", str(tmp_path)])
+    assert status == 1
+    summary = json.loads((tmp_path / "summary.json").read_text())["controllers"][0]
+    assert summary["fell"]
+    assert all(0 < t < 1.0 for t in summary["failed_at"].values())
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda s: s["controller"]["loops"][1].update(kp="fast"),
+     "controller.loops[1].kp: expected a number"),
+    (lambda s: s["controller"]["loops"][0].update(measrue="x"),
+     "controller.loops[0].measrue: unknown key (did you mean 'measure'?)"),
+    (lambda s: s["plant"].update(id="segway"), "plant.id: unknown value 'segway'"),
+    (lambda s: s["scenarios"][0].update(duration=-1),
+     "scenarios[0].duration: expected a positive number"),
+    (lambda s: s["controller"]["loops"][0]["kp"].update(bounds=[5, -5]),
+     "controller.loops[0].kp.bounds: lower bound 5 is not below upper bound -5"),
+    (lambda s: s["scenarios"][1]["specs"]["x"].update(wobble=3),
+     "scenarios[1].specs.x.wobble: unknown metric"),
+    (lambda s: s["scenarios"][0]["x0"].update(tilt=0.1),
+     "scenarios[0].x0.tilt: unknown state"),
+    (lambda s: s["simulation"].update(dt=0.003),
+     "controller.dt: expected a whole multiple of simulation.dt"),
+    (lambda s: s["scenarios"][0]["specs"]["x"].pop("scale"),
+     "scenarios[0].specs.x: the signal neither steps nor starts off its reference"),
+])
+def test_bad_input_is_one_line_with_its_path_and_exit_2(tmp_path: Path, edit, expected) -> None:
+    spec = yaml.safe_load(CONFIG.read_text())
+    edit(spec)
+    spec["baseline"]["gains"] = str(PAPER_GAINS)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    result = run_cli("validate", str(path))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {expected}"), lines
+
+
+def test_tune_rejects_a_bad_budget_and_optimiser(tmp_path: Path) -> None:
+    result = run_cli("tune", str(CONFIG), "--budget", "0", "--skip-check")
+    assert result.returncode == 2 and result.stderr.startswith("error: --budget:")
+    result = run_cli("tune", str(CONFIG), "--optimiser", "annealing", "--skip-check")
+    assert result.returncode == 2 and "unknown optimiser 'annealing'" in result.stderr
+
+
+def test_missing_file_and_broken_yaml_exit_2(tmp_path: Path) -> None:
+    assert run_cli("validate", str(tmp_path / "nope.yaml")).returncode == 2
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("plant: [unclosed\n")
+    result = run_cli("validate", str(broken))
+    assert result.returncode == 2 and "not valid YAML" in result.stderr
+
+
+def test_validate_and_list_shipped_configs() -> None:
+    for config in ("balancing_robot_pid.yaml", "nasir2013_literal.yaml"):
+        assert main(["validate", str(ROOT / "configs" / config)]) == 0
+    result = run_cli("list")
+    assert result.returncode == 0
+    for word in ("balancing-robot", "cmaes", "de", "nelder-mead", "settling_time", "pid"):
+        assert word in result.stdout
+
+
+def test_check_declares_the_papers_scenario_infeasible() -> None:
+    result = run_cli("check", str(ROOT / "configs" / "nasir2013_literal.yaml"))
+    assert result.returncode == 1
+    assert "INFEASIBLE" in result.stdout
+    line = next(l for l in result.stdout.splitlines() if "largest recoverable theta" in l)
+    assert 0.20 <= float(line.split(":")[1].split()[0]) <= 0.25
+    result = run_cli("tune", str(ROOT / "configs" / "nasir2013_literal.yaml"), "--quiet")
+    assert result.returncode == 1 and "infeasible" in result.stderr
+
+
+@pytest.mark.slow
+def test_main_job_meets_every_constraint(tmp_path: Path) -> None:
+    result = run_cli("tune", str(CONFIG), "--out", str(tmp_path), "--quiet")
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    paper, tuned = summary["controllers"]
+    assert paper["fell"] and not tuned["fell"]
+    assert all(c["pass"] for c in tuned["constraints"])
+    assert summary["wall_time_s"] < 60
