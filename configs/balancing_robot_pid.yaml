@@ -46,6 +46,7 @@ scenarios:
       x: {overshoot: 10, rise_time: 5, settling_time: 10, steady_state_error: 2}
       theta: {scale: 0.2, settling_time: 10, steady_state_error: 2}
 objective:
+  margin: 0.03    # search with every bound tightened by 3 % so the design keeps slack
   cost:
     - {metric: itae, signal: x, weight: 1.0}
     - {metric: itae, signal: theta, weight: 1.0}

@@ -94,14 +94,22 @@ class Problem:
         return simulate(self._plant_rows(rows), self.controller, params, x0, self.measured,
                         schedule)
 
-    def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = ()) -> Assessment:
-        """Metrics, constraints and loss for the candidates of ``trace``."""
+    def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = (),
+               tightened: bool = False) -> Assessment:
+        """Metrics, constraints and loss for the candidates of ``trace``.
+
+        ``tightened`` scores against the bounds less the spec's margin (the search
+        does); otherwise against the bounds as written.
+        """
         k = trace.x.shape[0] // self.n_scenarios
         channels, scenarios = self._channels(k)
         cost_terms = tuple((sc.name, term.signal, term.metric, term.weight)
                            for term in self.spec.cost for sc in self.spec.scenarios
                            if term.scenario in (None, sc.name))
-        return assess(trace, channels, self.constraints, cost_terms, scenarios,
+        margin = self.spec.margin if tightened else 0.0
+        constraints = tuple(dataclasses.replace(c, bound=c.bound - margin * abs(c.bound))
+                            for c in self.constraints)
+        return assess(trace, channels, constraints, cost_terms, scenarios,
                       self.controller.dt, extra_metrics)
 
     def evaluate(self, values: dict[str, Any],
@@ -111,7 +119,7 @@ class Problem:
 
     def loss(self, z: np.ndarray) -> np.ndarray:
         """The optimisers' objective: unit-cube batch ``(K, dim)`` to losses ``(K,)``."""
-        return self.evaluate(self.candidate_values(z))[1].loss
+        return self.assess(self.simulate(self.candidate_values(z)), tightened=True).loss
 
     def scenario_plant(self, index: int) -> Any:
         """The plant with scenario ``index``'s parameter overrides."""

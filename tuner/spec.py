@@ -137,7 +137,12 @@ class OptimiserSpec:
 
 @dataclass(frozen=True)
 class Spec:
-    """A whole tuning job."""
+    """A whole tuning job.
+
+    ``margin`` is the fraction by which the search tightens every bound
+    (``bound - margin * |bound|``) so the tuned design keeps some slack; the
+    verdict always uses the bounds as written.
+    """
 
     name: str
     description: str
@@ -147,6 +152,7 @@ class Spec:
     controller: ControllerSpec
     scenarios: tuple[ScenarioSpec, ...]
     cost: tuple[CostTerm, ...]
+    margin: float
     optimiser: OptimiserSpec
     baseline: Path | None
     baseline_label: str
@@ -194,6 +200,9 @@ def load_text(text: str, source: Path | None = None) -> Spec:
     signals = _signal_names(plant_cls, controller)
     objective = root.get("objective", {})
     cost = tuple(_cost(n, signals, scenarios) for n in objective.get("cost", []).elements())
+    margin = objective.get("margin", 0.0).number(nonnegative=True)
+    if margin >= 1:
+        raise objective.get("margin").fail("expected a fraction below 1")
     if root.has("objective"):
         objective.done()
     baseline_node = root.get("baseline", {})
@@ -213,6 +222,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         description=root.get("description", "").string(),
         seed=root.get("seed", 0).integer(minimum=0),
         plant=plant, dt=dt, controller=controller, scenarios=scenarios, cost=cost,
+        margin=margin,
         optimiser=_optimiser(root.get("optimiser", {})),
         baseline=baseline, baseline_label=label, source=source,
     )
