@@ -12,7 +12,7 @@ plant:
   id: balancing-robot
   input_limits: {VL: [-20, 20], VR: [-20, 20]}
 simulation:
-  dt: 0.005
+  dt: 0.01
 controller:
   dt: 0.01
   loops:

@@ -46,7 +46,7 @@ class BalancingRobot:
     g : float
         Gravitational acceleration, m/s^2.
     Jp : float
-        Body inertia about the axle (pitch), kg m^2.
+        Body pitch inertia about its centre of gravity, kg m^2.
     Jp_delta : float
         Body inertia about the vertical axis (yaw), kg m^2.
     Jw : float

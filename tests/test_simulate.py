@@ -219,14 +219,6 @@ def test_non_finite_row_does_not_poison_batch():
     np.testing.assert_allclose(trace.x[0], good.x[0], rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "tuner/simulate.py: after a row fails, the recorded u of that row depends on the rest "
-    "of the batch. While other rows are alive the controller keeps being stepped on the "
-    "frozen state (line 112) and its changing output is recorded (line 113); once all rows "
-    "are dead, u is held at its last value (line 125). Alone, a failing row gets the held "
-    "u; in a batch with a surviving row it gets the controller's output on the frozen "
-    "state (derivative decaying, integral winding up), so input metrics (effort, "
-    "peak_abs, saturation_time) of failed candidates depend on their batch-mates."))
 def test_failed_row_inputs_independent_of_batch():
     p = _problem(0.005, 0.01, 1.0, limits="")
     batched = p.simulate(_values(**{"tilt.kp": np.array([-150.0, 150.0])}))

@@ -3,8 +3,9 @@
 One call simulates R rows (candidates x scenarios) at once: the controller is
 sampled every ``controller.dt`` seconds and its inputs are held while the plant is
 integrated by ``substeps`` RK4 steps of ``controller.dt / substeps`` seconds each.
-A row whose state fails (fell over, not finite) is frozen at its last good state
-and stops contributing; the rest of the batch runs on.
+A row whose state fails (fell over, not finite) is frozen at its last good state,
+its inputs held at their last value, and stops contributing; the rest of the
+batch runs on.
 """
 
 from __future__ import annotations
@@ -106,10 +107,14 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
     failed_at = np.full(n_rows, np.inf)
     x = np.array(x0, dtype=float)
     state = controller.initial_state(x[:, measured], schedule.references[0][rows], ops)
+    dead = np.zeros(n_rows, dtype=bool)
+    u_held = None
     with np.errstate(all="ignore"):
         for k in range(n_samples + 1):
             r = schedule.references[k][rows]
             u, state = controller.step(params, state, x[:, measured], r, ops)
+            if dead.any():
+                u = np.where(dead[:, None], u_held, u)
             xs[:, k], us[:, k], rs[:, k] = x, u, r
             if k == n_samples:
                 break
@@ -117,12 +122,13 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
             for j in range(substeps):
                 d = schedule.disturbances[k, j][rows]
                 x = rk4_step(lambda z: plant.dynamics(z, u, d, ops), x, h)
-            failed_at[plant.failed(x) & np.isinf(failed_at)] = t[k + 1]
+            failed_at[plant.failed(x) & ~dead] = t[k + 1]
             dead = np.isfinite(failed_at)
             if dead.any():
                 x = np.where(dead[:, None], held, x)
+                u_held = u  # equals the held inputs on rows that were already dead
                 if dead.all():
-                    xs[:, k + 1:], us[:, k + 1:] = x[:, None], u[:, None]
+                    xs[:, k + 1:], us[:, k + 1:] = x[:, None], u_held[:, None]
                     rs[:, k + 1:] = schedule.references[k + 1:].transpose(1, 0, 2)[rows]
                     break
     return Trace(t, xs, us, rs, failed_at)
