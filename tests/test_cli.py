@@ -171,3 +171,28 @@ def test_main_job_meets_every_constraint(tmp_path: Path) -> None:
     assert paper["fell"] and not tuned["fell"]
     assert all(c["pass"] for c in tuned["constraints"])
     assert summary["wall_time_s"] < 60
+
+
+def test_interrupted_tune_keeps_its_best_result(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    spec = small_spec(tmp_path, optimiser={"name": "cmaes", "budget": 100000,
+                                           "options": {"popsize": 16}})
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "tuner", "tune", str(spec), "--out",
+                             str(out), "--skip-check"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / "history.jsonl").exists() or len(
+            (out / "history.jsonl").read_text().splitlines()) < 2:
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert "Traceback" not in stderr
+    assert "interrupted: best so far" in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and summary["message"] == "interrupted"
+    assert (out / "gains.yaml").read_text().split("gains:")[1] == \
+        (out / "best.yaml").read_text().split("gains:")[1]

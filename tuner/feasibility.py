@@ -184,8 +184,10 @@ class FeasibilityReport:
         start = _format(p.x0[plant.state_names.index(self.state)], unit)
         limits = _format_inputs(plant, p.input_low, p.input_high)
         if self.feasible:
-            return [f"feasible: inputs within {limits} recover {self.state} = {start} "
-                    f"within {p.horizon:g} s",
+            targets = ", ".join(f"{name} -> {_format(value, _unit(plant, 'state', name))}"
+                                for name, (value, _) in p.targets.items())
+            return [f"feasible: inputs within {limits} bring the plant to rest at "
+                    f"{targets or 'an equilibrium'} within {p.horizon:g} s",
                     f"minimum time to rest inside the targets: {self.min_time:.2f} s"]
         out = [f"infeasible: no input within {limits} recovers {self.state} = {start} "
                f"within {p.horizon:g} s",
