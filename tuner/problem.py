@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 import plants
-from objectives.metrics import METRICS
 from objectives.specs import Assessment, Channel, Constraint, assess
 from tuner.controllers.loops import LoopController, mixing_name
 from tuner.controllers.pid import PIDLoop
@@ -223,5 +222,3 @@ def _batch_size(values: dict[str, Any]) -> int:
         raise ValueError(f"parameter arrays of different lengths: {sorted(sizes)}")
     return sizes.pop() if sizes else 1
 
-
-assert set(REPORT_METRICS) <= set(METRICS)

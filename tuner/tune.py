@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from objectives.specs import INFEASIBLE
 from tuner.errors import SpecError
@@ -87,8 +88,6 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
                   run: dict[str, Any], check_lines: list[str], gains: dict[str, float] | None,
                   header: str) -> None:
     """``spec.yaml``, ``gains.yaml``, ``summary.json``, ``report.md`` and ``traces/``."""
-    import yaml
-
     write_text(run_dir / "spec.yaml", yaml.safe_dump(problem.spec.to_dict(), sort_keys=False))
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
