@@ -77,8 +77,8 @@ def cmd_list(args: argparse.Namespace) -> int:
     for name, text in plants.describe().items():
         print(f"  {name:26s} {text}")
     print("controllers (loop types):")
-    for name in LOOP_TYPES:
-        print(f"  {name:26s} parallel PID, filtered derivative, clamping anti-windup")
+    for name, text in LOOP_TYPES.items():
+        print(f"  {name:26s} {text}")
     print("optimisers:")
     for name, text in optimisers.describe().items():
         print(f"  {name:26s} {text}")

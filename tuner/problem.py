@@ -15,12 +15,13 @@ import numpy as np
 import plants
 from objectives.specs import Assessment, Channel, Constraint, assess
 from tuner.controllers.loops import LoopController, mixing_name
+from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
 from tuner.errors import SpecError
 from tuner.signals import Signal
 from tuner.simulate import Schedule, Trace, simulate
 from tuner.space import Parameter, Space
-from tuner.spec import Spec, Tunable, read_gains_file
+from tuner.spec import LoopSpec, Spec, Tunable, read_gains_file
 
 __all__ = ["Problem", "build", "REPORT_METRICS"]
 
@@ -173,8 +174,7 @@ def build(spec: Spec) -> Problem:
     cls = plants.plant_class(spec.plant.id)
     plant = cls(**spec.plant.params)
     cs = spec.controller
-    loops = tuple(PIDLoop(l.name, cs.dt, l.derivative_filter, l.derivative_on, l.output_limits)
-                  for l in cs.loops)
+    loops = tuple(_loop(l, cs.dt) for l in cs.loops)
     mixing = tuple((a, loop) for a in plant.input_names for loop in cs.mixing.get(a, {}))
     controller = LoopController(
         dt=cs.dt, loops=loops, measured=tuple(l.measure for l in cs.loops),
@@ -183,7 +183,7 @@ def build(spec: Spec) -> Problem:
 
     declared: dict[str, Any] = {}
     for l in cs.loops:
-        for g, v in l.gains.items():
+        for g, v in l.parameters.items():
             declared[f"{l.name}.{g}"] = v
     for a, loop in mixing:
         declared[mixing_name(a, loop)] = cs.mixing[a][loop]
@@ -191,7 +191,7 @@ def build(spec: Spec) -> Problem:
     values = {}
     for name, v in declared.items():
         if isinstance(v, Tunable):
-            p = Parameter(name, v.low, v.high, v.log, v.initial)
+            p = Parameter(name, v.low, v.high, v.log, v.initial, v.integer)
             parameters.append(p)
             values[name] = float(p.decode(np.array(0.5)) if v.initial is None else v.initial)
         else:
@@ -214,6 +214,15 @@ def build(spec: Spec) -> Problem:
                         for metric, bound in ch.bounds.items())
     return Problem(spec, plant, controller, Space(tuple(parameters)), values, schedule,
                    measured, constraints)
+
+
+def _loop(spec: LoopSpec, dt: float) -> PIDLoop | FuzzyLoop:
+    if spec.fuzzy is None:
+        return PIDLoop(spec.name, dt, spec.derivative_filter, spec.derivative_on,
+                       spec.output_limits)
+    f = spec.fuzzy
+    return FuzzyLoop(spec.name, dt, f.mode, f.system, f.centres, f.symmetric, f.gap_counts,
+                     f.rules, f.tuned_rules, spec.output_limits)
 
 
 def _batch_size(values: dict[str, Any]) -> int:

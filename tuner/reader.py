@@ -108,6 +108,15 @@ class Node:
             raise self.fail(f"expected an integer >= {minimum}, got {v}")
         return v
 
+    def string_list(self) -> list[str]:
+        """A list of strings."""
+        return [item.string() for item in self.elements()]
+
+    def boolean(self) -> bool:
+        if not isinstance(self.value, bool):
+            raise self.fail(f"expected true or false, got {_kind(self.value)}")
+        return self.value
+
     def string(self, choices: tuple[str, ...] | None = None) -> str:
         v = self.value
         if not isinstance(v, str):

@@ -40,20 +40,26 @@ def write_text(path: Path, text: str) -> None:
         raise
 
 
-def plain(value: Any) -> Any:
-    """NumPy scalars and arrays to Python data; non-finite floats to None."""
+def plain(value: Any, keep_infinite: bool = False) -> Any:
+    """NumPy scalars and arrays, tuples and paths to plain Python data.
+
+    Non-finite floats become None (JSON has no infinity) unless ``keep_infinite``
+    (YAML writes ``.inf``).
+    """
     if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
+        return {str(k): plain(v, keep_infinite) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
+        return [plain(v, keep_infinite) for v in value]
     if isinstance(value, np.ndarray):
-        return plain(value.tolist())
+        return plain(value.tolist(), keep_infinite)
+    if isinstance(value, Path):
+        return str(value)
     if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, (np.integer, int)):
         return int(value)
     if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
+        return float(value) if keep_infinite or math.isfinite(value) else None
     return value
 
 

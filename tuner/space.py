@@ -16,17 +16,24 @@ __all__ = ["Parameter", "Space"]
 
 @dataclass(frozen=True)
 class Parameter:
-    """One searched parameter: ``name`` (``loop.gain``), bounds, scale, start value."""
+    """One searched parameter: ``name`` (``loop.gain``), bounds, scale, start value.
+
+    An ``integer`` parameter (a rule consequent) maps the cube onto
+    ``[low - 1/2, high + 1/2]`` and rounds, so every integer gets an equal share.
+    """
 
     name: str
     low: float
     high: float
     log: bool = False
     initial: float | None = None
+    integer: bool = False
 
     def _ends(self) -> tuple[float, float]:
         if self.log:
             return float(np.log(abs(self.low))), float(np.log(abs(self.high)))
+        if self.integer:
+            return self.low - 0.5, self.high + 0.5
         return self.low, self.high
 
     def decode(self, z: np.ndarray) -> np.ndarray:
@@ -35,6 +42,8 @@ class Parameter:
         v = a + np.clip(z, 0.0, 1.0) * (b - a)
         if self.log:
             return np.sign(self.low) * np.exp(v)
+        if self.integer:
+            return np.clip(np.rint(v), self.low, self.high)
         return v
 
     def encode(self, value: np.ndarray | float) -> np.ndarray:

@@ -18,53 +18,45 @@ import yaml
 import plants
 from objectives.metrics import METRICS
 from tuner.errors import SpecError
+from tuner.fuzzy_spec import FuzzySpec, read_fuzzy
 from tuner.reader import Node
+from tuner.records import plain
 from tuner.signals import Signal, read_signal
+from tuner.values import Tunable, Value, read_value
 
 __all__ = [
     "Tunable", "LoopSpec", "ControllerSpec", "PlantSpec", "ChannelSpec", "ScenarioSpec",
     "CostTerm", "OptimiserSpec", "Spec", "load", "load_text", "read_gains_file",
 ]
 
-LOOP_TYPES = ("pid",)
+LOOP_TYPES = {
+    "pid": "parallel PID, filtered derivative, clamping anti-windup",
+    "flc": "fuzzy PD-like, PD+I or PI-like; Mamdani or Sugeno; tunable gains, sets, rules",
+}
 PID_GAINS = ("kp", "ki", "kd")
-
-
-@dataclass(frozen=True)
-class Tunable:
-    """A parameter the optimiser searches, within ``[low, high]``.
-
-    ``initial`` is where the search starts (None: the middle of the range); ``log``
-    searches the magnitude on a log scale (both bounds of one sign, neither zero).
-    """
-
-    low: float
-    high: float
-    initial: float | None = None
-    log: bool = False
-
-
-Value = float | Tunable
 
 
 @dataclass(frozen=True)
 class LoopSpec:
     """One feedback loop: measures ``measure`` against its reference.
 
-    ``gains`` maps ``kp`` (output units per signal unit), ``ki`` (per signal unit
-    second) and ``kd`` (output units s per signal unit) to a value or a Tunable.
-    ``derivative_filter`` is the derivative's first-order time constant, s;
-    ``derivative_on`` is ``error`` or ``measurement``; ``output_limits`` clamp the
-    loop's own output (output units).
+    ``parameters`` maps each parameter's name within the loop to a value or a
+    Tunable: for a PID ``kp`` (output units per signal unit), ``ki`` (per signal
+    unit second) and ``kd`` (output units s per signal unit); for a fuzzy loop see
+    ``tuner.controllers.fuzzy_loop``. ``derivative_filter`` is the PID derivative's
+    first-order time constant, s; ``derivative_on`` is ``error`` or
+    ``measurement``; ``output_limits`` clamp the loop's own output (output units);
+    ``fuzzy`` is a fuzzy loop's structure.
     """
 
     name: str
     type: str
     measure: str
-    gains: dict[str, Value]
+    parameters: dict[str, Value]
     derivative_filter: float
     derivative_on: str
     output_limits: tuple[float, float]
+    fuzzy: FuzzySpec | None = None
 
 
 @dataclass(frozen=True)
@@ -160,7 +152,7 @@ class Spec:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec as plain data (for run records)."""
-        return _plain(dataclasses.asdict(self))
+        return plain(dataclasses.asdict(self), keep_infinite=True)
 
 
 def load(path: str | Path) -> Spec:
@@ -274,27 +266,6 @@ def _plant(node: Node) -> PlantSpec:
     return PlantSpec(plant_id, params, full)
 
 
-def _value(node: Node) -> Value:
-    """A number (fixed) or ``{bounds: [lo, hi], initial: v, log: bool}`` (tunable)."""
-    if not node.is_mapping():
-        return node.number()
-    low, high = node.get("bounds").interval()
-    if not (math.isfinite(low) and math.isfinite(high)):
-        raise node.get("bounds").fail("bounds must be finite")
-    log = node.get("log", False).value
-    if not isinstance(log, bool):
-        raise node.get("log").fail("expected true or false")
-    if log and not (low > 0 or high < 0):
-        raise node.get("bounds").fail("a log scale needs bounds of one sign, not spanning 0")
-    initial = None
-    if node.has("initial"):
-        initial = node.get("initial").number()
-        if not low <= initial <= high:
-            raise node.get("initial").fail(f"outside the bounds [{low:g}, {high:g}]")
-    node.done()
-    return Tunable(low, high, initial, log)
-
-
 def _controller(node: Node, plant_cls: type) -> ControllerSpec:
     dt = node.get("dt").number(positive=True)
     loops = tuple(_loop(n, plant_cls) for n in _nonempty(node.get("loops")))
@@ -308,7 +279,7 @@ def _controller(node: Node, plant_cls: type) -> ControllerSpec:
         for loop_name, weight in row.items():
             if loop_name not in names:
                 raise SpecError(weight.path, f"unknown loop; loops: {', '.join(names)}")
-            mixing[actuator][loop_name] = _value(weight)
+            mixing[actuator][loop_name] = read_value(weight)
     for loop in loops:
         if not any(loop.name in row for row in mixing.values()):
             raise node.get("mixing").fail(f"loop {loop.name!r} drives no input")
@@ -320,13 +291,17 @@ def _loop(node: Node, plant_cls: type) -> LoopSpec:
     name = node.get("name").string()
     if not name.isidentifier():
         raise node.get("name").fail("expected a name of letters, digits and underscores")
-    kind = node.get("type", "pid").string(LOOP_TYPES)
+    kind = node.get("type", "pid").string(tuple(LOOP_TYPES))
     measure = node.get("measure").string(plant_cls.state_names)
-    gains = {g: _value(node.get(g, 0.0)) for g in PID_GAINS}
-    tf = node.get("derivative_filter", 0.0).number(nonnegative=True)
-    on = node.get("derivative_on", "error").string(("error", "measurement"))
     limits = node.get("output_limits").interval() if node.has("output_limits") else (
         -math.inf, math.inf)
+    if kind == "flc":
+        parameters, fuzzy = read_fuzzy(node)
+        node.done()
+        return LoopSpec(name, kind, measure, parameters, 0.0, "error", limits, fuzzy)
+    gains = {g: read_value(node.get(g, 0.0)) for g in PID_GAINS}
+    tf = node.get("derivative_filter", 0.0).number(nonnegative=True)
+    on = node.get("derivative_on", "error").string(("error", "measurement"))
     node.done()
     return LoopSpec(name, kind, measure, gains, tf, on, limits)
 
@@ -432,16 +407,3 @@ def _unique(names: list[str], node: Node, what: str) -> None:
     for i, name in enumerate(names):
         if name in names[:i]:
             raise SpecError(node.child_path(i) + ".name", f"duplicate {what} name {name!r}")
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return value
-

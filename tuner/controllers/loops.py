@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
 from tuner.ops import Ops
 
@@ -49,7 +50,7 @@ class LoopController:
     """
 
     dt: float
-    loops: tuple[PIDLoop, ...]
+    loops: tuple[PIDLoop | FuzzyLoop, ...]
     measured: tuple[str, ...]
     inputs: tuple[str, ...]
     mixing: tuple[tuple[str, str], ...]
@@ -57,8 +58,15 @@ class LoopController:
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
-        gains = tuple(n for loop in self.loops for n in loop.gain_names)
+        gains = tuple(n for loop in self.loops for n in loop.parameter_names)
         return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
+
+    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+        """The parameters plus what the loops derive from them once per simulation."""
+        out = dict(params)
+        for loop in self.loops:
+            out.update(loop.prepare(params))
+        return out
 
     def initial_state(self, y: Any, r: Any, ops: Ops) -> Any:
         """Packed controller state at the first sample; ``y``, ``r`` packed per loop."""
@@ -73,7 +81,8 @@ class LoopController:
         Parameters
         ----------
         params
-            Every name in ``parameter_names`` mapped to a value (scalar or ``(K,)``).
+            The result of ``prepare``: every name in ``parameter_names`` mapped to a
+            value (scalar or ``(K,)``), plus the loops' derived values.
         state
             Packed state from ``initial_state`` or the previous step.
         y, r

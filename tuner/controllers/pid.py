@@ -52,8 +52,12 @@ class PIDLoop:
     state_size = 3  # integral, previous derivative input, filtered derivative
 
     @property
-    def gain_names(self) -> tuple[str, ...]:
+    def parameter_names(self) -> tuple[str, ...]:
         return tuple(f"{self.name}.{g}" for g in ("kp", "ki", "kd"))
+
+    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+        """Nothing to derive: a PID uses its gains as they are."""
+        return {}
 
     def _derivative_input(self, y: Any, r: Any) -> Any:
         return r - y if self.derivative_on == "error" else -y
@@ -71,7 +75,7 @@ class PIDLoop:
         u, u_unclamped, partial
             ``partial`` holds the new derivative parts; ``advance`` adds the integral.
         """
-        kp, ki, kd = (params[n] for n in self.gain_names)
+        kp, ki, kd = (params[n] for n in self.parameter_names)
         integral, previous, derivative = state
         m = self._derivative_input(y, r)
         derivative = (self.derivative_filter * derivative + m - previous) / (

@@ -1,0 +1,273 @@
+"""Fuzzy inference, batched over rows: Mamdani and zero-order Sugeno with two inputs.
+
+Universes are normalised to ``[-1, 1]``; an input outside is clipped to it.
+
+Membership functions
+    Each set is a triangle ``(a, b, c)``, a trapezoid ``(a, b, c, d)`` or a Gaussian
+    ``(mean, sigma)``. A set may be *open* to the left (membership 1 for every
+    x at or below its peak) or to the right (a shoulder at the universe end).
+Partitions
+    ``n`` ordered sets from ordered centres ``c_0 < ... < c_{n-1}``: triangle i has
+    its feet at the neighbouring centres; trapezoid i has the same feet and a flat
+    top spanning ``plateau`` of the gap on each side; Gaussian i has mean ``c_i``
+    and sigma ``width`` times the mean gap to its neighbours. The first set is open
+    to the left and the last to the right.
+Rules
+    A table ``rules[i, j]``: the output set fired when input 1 is in set i and
+    input 2 in set j, or -1 for no rule. Firing strength: ``min`` or ``product`` of
+    the two memberships.
+Mamdani
+    Each output set is cut (``min`` implication) or scaled (``product``) by the
+    largest strength among the rules that fire it; the sets are aggregated by
+    ``max`` on a grid of ``resolution`` points over ``[-1, 1]`` and defuzzified
+    by centroid (the exact centroid of the piecewise-linear interpolant of the
+    aggregate through the grid points, as scikit-fuzzy computes it), bisector (the first grid point where the
+    cumulative area reaches half) or mean of maximum (mean of the grid points
+    within 1e-12 of the maximum). No rule fires: output 0.
+Sugeno (zero order)
+    ``sum_rules w * z[rules] / sum_rules w`` with output singletons ``z``;
+    no rule fires: output 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SHAPES", "Partition", "FuzzySystem", "membership", "partition_parameters",
+           "generated_rules"]
+
+SHAPES = ("triangle", "trapezoid", "gaussian")
+_TINY = 1e-12
+
+
+def membership(shape: str, x: np.ndarray, params: tuple[np.ndarray, ...],
+               open_left: np.ndarray, open_right: np.ndarray) -> np.ndarray:
+    """Membership of ``x`` (R,) in n sets, ``(R, n)``.
+
+    Parameters
+    ----------
+    shape
+        ``triangle`` (a, b, c), ``trapezoid`` (a, b, c, d) or ``gaussian`` (mean, sigma).
+    params
+        The shape's parameters, each ``(n,)`` or ``(R, n)``, on the universe's scale.
+    open_left, open_right
+        ``(n,)`` booleans: the set is a shoulder on that side.
+    """
+    x = np.asarray(x, dtype=float)[:, None]
+    if shape == "gaussian":
+        mean, sigma = params
+        mu = np.exp(-0.5 * ((x - mean) / np.maximum(sigma, _TINY)) ** 2)
+        mu = np.where(open_left & (x <= mean), 1.0, mu)
+        return np.where(open_right & (x >= mean), 1.0, mu)
+    if shape == "triangle":
+        a, b, c = params
+        top_left, top_right = b, b
+    else:
+        a, top_left, top_right, c = params
+    rise = np.where(open_left, 1.0, (x - a) / np.maximum(top_left - a, _TINY))
+    fall = np.where(open_right, 1.0, (c - x) / np.maximum(c - top_right, _TINY))
+    return np.clip(np.minimum(rise, fall), 0.0, 1.0)
+
+
+def partition_parameters(shape: str, centres: np.ndarray, spread: np.ndarray | float
+                         ) -> tuple[np.ndarray, ...]:
+    """Shape parameters of an ordered partition from its centres ``(..., n)``.
+
+    ``spread`` is the trapezoid's plateau fraction or the Gaussian's width factor
+    (ignored for triangles). Returns arrays shaped like ``centres``.
+    """
+    gaps = np.diff(centres, axis=-1)
+    left_gap = np.concatenate([gaps[..., :1], gaps], axis=-1)
+    right_gap = np.concatenate([gaps, gaps[..., -1:]], axis=-1)
+    a, c = centres - left_gap, centres + right_gap
+    if shape == "triangle":
+        return a, centres, c
+    spread = np.asarray(spread, dtype=float)[..., None] if np.ndim(spread) else spread
+    if shape == "trapezoid":
+        return a, centres - spread * left_gap, centres + spread * right_gap, c
+    return centres, spread * 0.5 * (left_gap + right_gap)
+
+
+def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
+    """The default table: output index ``clip(i + j - centre)``, the diagonal pattern.
+
+    With ``i`` centred on input 1's middle set and ``j`` on input 2's, the output is
+    the middle output set offset by ``(i - i0) + (j - j0)``, clipped to the sets.
+    """
+    i = np.arange(n_first)[:, None] - (n_first - 1) // 2
+    j = np.arange(n_second)[None, :] - (n_second - 1) // 2
+    return np.clip(i + j + (n_out - 1) // 2, 0, n_out - 1)
+
+
+@dataclass(frozen=True)
+class Partition:
+    """The sets of one variable: shape, labels, and which sets are shoulders."""
+
+    shape: str
+    labels: tuple[str, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.labels)
+
+    @property
+    def open_left(self) -> np.ndarray:
+        return np.arange(self.size) == 0
+
+    @property
+    def open_right(self) -> np.ndarray:
+        return np.arange(self.size) == self.size - 1
+
+    def memberships(self, x: np.ndarray, centres: np.ndarray,
+                    spread: np.ndarray | float) -> np.ndarray:
+        """``(R, n)`` memberships of ``x`` (R,) for centres ``(n,)`` or ``(R, n)``."""
+        params = partition_parameters(self.shape, centres, spread)
+        return membership(self.shape, x, params, self.open_left, self.open_right)
+
+
+@dataclass(frozen=True)
+class FuzzySystem:
+    """A two-input, one-output fuzzy system on normalised universes.
+
+    Parameters
+    ----------
+    kind
+        ``mamdani`` or ``sugeno``.
+    first, second
+        Partitions of input 1 (the error) and input 2 (its rate).
+    output
+        Partition of the output (Mamdani); for Sugeno only its labels matter.
+    and_method
+        ``min`` or ``product``.
+    implication
+        ``min`` or ``product`` (Mamdani).
+    defuzzification
+        ``centroid``, ``bisector`` or ``mom`` (Mamdani).
+    resolution
+        Output grid points (Mamdani).
+    """
+
+    kind: str
+    first: Partition
+    second: Partition
+    output: Partition
+    and_method: str = "min"
+    implication: str = "min"
+    defuzzification: str = "centroid"
+    resolution: int = 201
+
+    @property
+    def grid(self) -> np.ndarray:
+        return np.linspace(-1.0, 1.0, self.resolution)
+
+    def firing(self, mu_first: np.ndarray, mu_second: np.ndarray) -> np.ndarray:
+        """Rule strengths ``(R, n1, n2)`` from memberships ``(R, n1)``, ``(R, n2)``."""
+        if self.and_method == "product":
+            return mu_first[:, :, None] * mu_second[:, None, :]
+        return np.minimum(mu_first[:, :, None], mu_second[:, None, :])
+
+    def infer(self, x_first: np.ndarray, x_second: np.ndarray, rules: np.ndarray,
+              centres: tuple[np.ndarray, np.ndarray, np.ndarray],
+              spreads: tuple, singletons: np.ndarray | None = None) -> np.ndarray:
+        """Crisp output in ``[-1, 1]`` for each row, ``(R,)``.
+
+        Parameters
+        ----------
+        x_first, x_second
+            Normalised inputs ``(R,)`` (clipped to ``[-1, 1]`` here).
+        rules
+            Consequent indices ``(n1, n2)`` or ``(R, n1, n2)``; -1 is no rule.
+        centres
+            Centres of input 1, input 2 and output sets, each ``(n,)`` or ``(R, n)``.
+        spreads
+            Plateau fraction or width factor of each of the three partitions.
+        singletons
+            Sugeno output values ``(n_out,)`` or ``(R, n_out)``.
+        """
+        x1 = np.clip(x_first, -1.0, 1.0)
+        x2 = np.clip(x_second, -1.0, 1.0)
+        w = self.firing(self.first.memberships(x1, centres[0], spreads[0]),
+                        self.second.memberships(x2, centres[1], spreads[1]))
+        rows = w.shape[0]
+        rules = np.broadcast_to(rules, (rows,) + w.shape[1:]).reshape(rows, -1)
+        w = np.where(rules >= 0, w.reshape(rows, -1), 0.0)
+        if self.kind == "sugeno":
+            z = np.broadcast_to(singletons, (rows, self.output.size))
+            values = np.take_along_axis(z, np.maximum(rules, 0), axis=1)
+            total = w.sum(axis=1)
+            return np.where(total > 0, (w * values).sum(axis=1) / np.maximum(total, _TINY), 0.0)
+        one_hot = rules[:, :, None] == np.arange(self.output.size)[None, None, :]
+        strength = np.max(np.where(one_hot, w[:, :, None], 0.0), axis=1)  # (R, n_out)
+        if self.output.shape == "triangle" and self.defuzzification == "centroid":
+            return _triangle_centroid(strength, np.atleast_2d(centres[2]), self.implication)
+        grid = self.grid
+        mu_out = self._output_grid(centres[2], spreads[2], grid)  # (R|1, n_out, G)
+        if self.implication == "product":
+            cut = strength[:, :, None] * mu_out
+        else:
+            cut = np.minimum(strength[:, :, None], mu_out)
+        aggregate = cut.max(axis=1)  # (R, G)
+        return self._defuzzify(aggregate, grid)
+
+    def _output_grid(self, centres: np.ndarray, spread: np.ndarray | float,
+                     grid: np.ndarray) -> np.ndarray:
+        params = partition_parameters(self.output.shape, np.atleast_2d(centres), spread)
+        rows = params[0].shape[0]
+        flat = [np.repeat(p, grid.size, axis=0) for p in params]
+        mu = membership(self.output.shape, np.tile(grid, rows), tuple(flat),
+                        self.output.open_left, self.output.open_right)
+        return mu.reshape(rows, grid.size, -1).transpose(0, 2, 1)
+
+    def _defuzzify(self, aggregate: np.ndarray, grid: np.ndarray) -> np.ndarray:
+        total = aggregate.sum(axis=1)
+        fired = total > 0
+        if self.defuzzification == "centroid":
+            y1, y2 = aggregate[:, :-1], aggregate[:, 1:]
+            h = np.diff(grid)
+            moment = (h / 6 * (grid[:-1] * (2 * y1 + y2) + grid[1:] * (y1 + 2 * y2))).sum(axis=1)
+            area = (h / 2 * (y1 + y2)).sum(axis=1)
+            value = moment / np.maximum(area, _TINY)
+        elif self.defuzzification == "bisector":
+            cumulative = np.cumsum(aggregate, axis=1)
+            index = np.argmax(cumulative >= 0.5 * total[:, None], axis=1)
+            value = grid[index]
+        else:
+            top = aggregate >= aggregate.max(axis=1, keepdims=True) - 1e-12
+            value = (top * grid).sum(axis=1) / np.maximum(top.sum(axis=1), 1)
+        return np.where(fired, value, 0.0)
+
+
+def _triangle_centroid(strength: np.ndarray, centres: np.ndarray, implication: str
+                       ) -> np.ndarray:
+    """Exact centroid of the max-aggregate of cut (or scaled) triangle partition sets.
+
+    Only neighbouring sets overlap, so between centres ``c_k`` and ``c_{k+1}`` the
+    aggregate is ``max(cut(a, 1 - t), cut(b, t))`` with ``t`` the position in the
+    gap and ``a, b`` the two sets' strengths; it is linear between the candidate
+    kinks {0, 1, 1 - a, b, 1/2, a, 1 - b, a / (a + b)}, which are integrated
+    exactly. Left of ``c_0`` and right of ``c_{n-1}`` the shoulders hold their
+    strength up to the universe ends.
+    """
+    a, b = strength[:, :-1, None], strength[:, 1:, None]
+    kinks = np.concatenate([np.zeros_like(a), np.ones_like(a), 1 - a, b, 0.5 + 0 * a, a,
+                            1 - b, a / np.maximum(a + b, _TINY)], axis=-1)
+    t = np.sort(np.clip(kinks, 0.0, 1.0), axis=-1)
+    if implication == "product":
+        h = np.maximum(a * (1 - t), b * t)
+    else:
+        h = np.maximum(np.minimum(a, 1 - t), np.minimum(b, t))
+    dt = np.diff(t, axis=-1)
+    area_t = (dt / 2 * (h[..., :-1] + h[..., 1:])).sum(axis=-1)
+    moment_t = (dt / 6 * (t[..., :-1] * (2 * h[..., :-1] + h[..., 1:])
+                          + t[..., 1:] * (h[..., :-1] + 2 * h[..., 1:]))).sum(axis=-1)
+    p = np.broadcast_to(centres[:, :-1], area_t.shape)
+    gap = np.broadcast_to(np.diff(centres, axis=-1), area_t.shape)
+    area = (gap * area_t).sum(axis=1)
+    moment = (gap * (p * area_t + gap * moment_t)).sum(axis=1)
+    first, last = centres[:, 0], centres[:, -1]
+    left, right = strength[:, 0] * (first + 1.0), strength[:, -1] * (1.0 - last)
+    area = area + left + right
+    moment = moment + left * 0.5 * (first - 1.0) + right * 0.5 * (last + 1.0)
+    return np.where(area > _TINY, moment / np.maximum(area, _TINY), 0.0)

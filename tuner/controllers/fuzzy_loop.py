@@ -1,0 +1,186 @@
+"""Fuzzy-logic loops: PD-like, PD+I and PI-like (incremental), on the NumPy backend.
+
+With ``e = r - y`` and its rate ``de = (e_k - e_{k-1}) / dt`` (``e_{-1} = e_0``), the
+fuzzy system sees ``ge * e`` and ``gde * de`` (clipped to ``[-1, 1]``) and returns
+``f`` in ``[-1, 1]``. The loop's output is
+
+- ``pd``:   ``u = gu f``;
+- ``pd+i``: ``u = gu f + gi I``, ``I`` the integral of e (held by clamping anti-windup);
+- ``pi``:   ``u_k = A_k + gu f dt`` with ``A_{k+1} = u_k`` clipped to the output limits
+  (held while the push ``gu f`` deepens a saturation): ``gu`` is a rate, per second.
+
+Parameters are named ``<loop>.ge``, ``.gde``, ``.gu``, ``.gi`` (scaling gains);
+``<loop>.<var>.gap<k>`` (positive increments between ordered set centres, for each
+tuned variable ``e``, ``de``, ``out``); ``<loop>.<var>.spread`` (Gaussian width
+factor or trapezoid plateau); ``<loop>.rule.<i>.<j>`` (consequent set index of the
+rule for set i of e and set j of de); ``<loop>.z.<label>`` (Sugeno singletons).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tuner.controllers.fuzzy import FuzzySystem
+from tuner.ops import Ops
+
+__all__ = ["FuzzyLoop", "centres_from_gaps", "MODES", "VARIABLES"]
+
+MODES = ("pd", "pd+i", "pi")
+VARIABLES = ("e", "de", "out")
+
+
+def centres_from_gaps(gaps: np.ndarray, symmetric: bool) -> np.ndarray:
+    """Ordered centres on ``[-1, 1]`` from positive gaps ``(..., m)``.
+
+    Not symmetric: ``m = n - 1`` gaps, ``c_0 = -1``, ``c_k = -1 + 2 sum_{j<=k} g_j / sum g``.
+    Symmetric (n odd): ``m = (n - 1) / 2`` gaps give the positive half
+    ``h_k = sum_{j<=k} g_j / sum g``; the centres are ``-h_m .. -h_1, 0, h_1 .. h_m``.
+    """
+    gaps = np.asarray(gaps, dtype=float)
+    fraction = np.cumsum(gaps, axis=-1) / np.sum(gaps, axis=-1, keepdims=True)
+    if symmetric:
+        zero = np.zeros(fraction.shape[:-1] + (1,))
+        return np.concatenate([-fraction[..., ::-1], zero, fraction], axis=-1)
+    start = np.full(fraction.shape[:-1] + (1,), -1.0)
+    return np.concatenate([start, 2.0 * fraction - 1.0], axis=-1)
+
+
+@dataclass(frozen=True)
+class FuzzyLoop:
+    """One fuzzy loop; structure is constructor data, the rest are parameters.
+
+    Parameters
+    ----------
+    name
+        Loop name, the prefix of its parameter names.
+    dt
+        Sample time, s.
+    mode
+        ``pd``, ``pd+i`` or ``pi``.
+    system
+        The fuzzy system (partitions, inference, defuzzification).
+    centres
+        Per variable (``e``, ``de``, ``out``): fixed centres ``(n,)``, or None when
+        they are tuned through ``gap`` parameters.
+    symmetric
+        Per tuned variable: whether its gaps describe a half partition.
+    rules
+        ``(n_e, n_de)`` consequent indices, -1 for no rule; cells listed in
+        ``tuned_rules`` come from parameters instead.
+    tuned_rules
+        ``(i, j)`` cells whose consequent is a parameter.
+    output_limits
+        Clamp on the loop's output, output units.
+    """
+
+    name: str
+    dt: float
+    mode: str
+    system: FuzzySystem
+    centres: dict[str, np.ndarray | None]
+    symmetric: dict[str, bool]
+    gap_counts: dict[str, int]
+    rules: np.ndarray
+    tuned_rules: tuple[tuple[int, int], ...]
+    output_limits: tuple[float, float]
+
+    @property
+    def state_size(self) -> int:
+        return 1 if self.mode == "pd" else 2
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        n = self.name
+        names = [f"{n}.ge", f"{n}.gde", f"{n}.gu"] + ([f"{n}.gi"] if self.mode == "pd+i" else [])
+        for var, count in self.gap_counts.items():
+            names += [f"{n}.{var}.gap{k + 1}" for k in range(count)]
+        for var, partition in zip(VARIABLES, (self.system.first, self.system.second,
+                                               self.system.output)):
+            if partition.shape != "triangle" and not (var == "out" and self.system.kind == "sugeno"):
+                names.append(f"{n}.{var}.spread")
+        names += [f"{n}.rule.{i}.{j}" for i, j in self.tuned_rules]
+        if self.system.kind == "sugeno":
+            names += [f"{n}.z.{label}" for label in self.system.output.labels]
+        return tuple(names)
+
+    def initial_state(self, y: Any, r: Any) -> list[Any]:
+        e = r - y
+        return [e] if self.mode == "pd" else [0.0 * e, e]
+
+    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+        """Derived values computed once per simulation: centres, rule table, singletons.
+
+        Returns entries ``<loop>#centres.<var>``, ``<loop>#rules`` and
+        ``<loop>#singletons`` to be merged into the parameters given to ``output``.
+        """
+        n = self.name
+        rows = max(np.size(v) for v in params.values())
+        out: dict[str, Any] = {}
+        for var in VARIABLES:
+            fixed = self.centres[var]
+            if fixed is None:
+                gaps = np.column_stack([np.broadcast_to(params[f"{n}.{var}.gap{k + 1}"], rows)
+                                        for k in range(self.gap_counts[var])])
+                fixed = centres_from_gaps(gaps, self.symmetric[var])
+            out[f"{n}#centres.{var}"] = fixed
+        table = self.rules
+        if self.tuned_rules:
+            cells = np.array(self.tuned_rules)
+            values = np.column_stack([np.broadcast_to(params[f"{n}.rule.{i}.{j}"], rows)
+                                      for i, j in self.tuned_rules])
+            table = np.broadcast_to(self.rules, (rows,) + self.rules.shape).copy()
+            table[:, cells[:, 0], cells[:, 1]] = np.clip(
+                np.rint(values), 0, self.system.output.size - 1).astype(int)
+        out[f"{n}#rules"] = table
+        if self.system.kind == "sugeno":
+            out[f"{n}#singletons"] = np.column_stack(
+                [np.broadcast_to(params[f"{n}.z.{label}"], rows)
+                 for label in self.system.output.labels])
+        return out
+
+    def evaluate(self, params: dict[str, Any], e: np.ndarray, de: np.ndarray) -> np.ndarray:
+        """The fuzzy system's crisp output ``f`` in ``[-1, 1]`` for errors and rates ``(R,)``.
+
+        ``params`` must hold the entries of ``prepare``.
+        """
+        n = self.name
+        x1 = np.broadcast_to(params[f"{n}.ge"] * e, np.shape(e))
+        x2 = np.broadcast_to(params[f"{n}.gde"] * de, np.shape(e))
+        centres = tuple(params[f"{n}#centres.{var}"] for var in VARIABLES)
+        spreads = tuple(params.get(f"{n}.{var}.spread", 0.0) for var in VARIABLES)
+        return self.system.infer(np.atleast_1d(x1), np.atleast_1d(x2), params[f"{n}#rules"],
+                                 centres, spreads, params.get(f"{n}#singletons"))
+
+    def output(self, params: dict[str, Any], state: list[Any], y: Any, r: Any,
+               ops: Ops) -> tuple[Any, Any, list[Any]]:
+        """The loop's output, its unclamped value, and the partial next state."""
+        if ops.name != "numpy":
+            raise NotImplementedError("fuzzy loops run on the NumPy backend only")
+        n = self.name
+        e = r - y
+        previous = state[-1]
+        f = self.evaluate(params, e, (e - previous) / self.dt)
+        push = params[f"{n}.gu"] * f
+        if self.mode == "pd":
+            raw = push
+        elif self.mode == "pd+i":
+            raw = push + params[f"{n}.gi"] * state[0]
+        else:
+            raw = state[0] + push * self.dt
+        low, high = self.output_limits
+        u = ops.clip(raw, low, high)
+        return u, raw, [state[0] if self.mode != "pd" else None, e, push, u]
+
+    def advance(self, params: dict[str, Any], partial: list[Any], y: Any, r: Any,
+                push_blocked: Any, ops: Ops) -> list[Any]:
+        """Next state: the integral (``pd+i``) or the held output (``pi``), and e."""
+        accumulated, e, push, u = partial
+        if self.mode == "pd":
+            return [e]
+        if self.mode == "pd+i":
+            gi_push = params[f"{self.name}.gi"] * e
+            return [ops.where(push_blocked(gi_push), accumulated, accumulated + e * self.dt), e]
+        return [ops.where(push_blocked(push), accumulated, u), e]

@@ -1,0 +1,173 @@
+"""The ``type: flc`` loop section of a spec: sets, rule table, what is tuned.
+
+```yaml
+- name: tilt
+  type: flc
+  mode: pd                 # pd | pd+i | pi
+  measure: theta
+  inference: mamdani       # mamdani | sugeno
+  and: min                 # min | product
+  implication: min         # min | product (mamdani)
+  defuzzification: centroid  # centroid | bisector | mom (mamdani)
+  resolution: 201          # output grid points (bisector, mom, non-triangle centroid)
+  inputs:
+    e:  {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
+    de: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: gaussian, spread: 0.6}
+  output: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle}
+  rules: generated         # or a table: one row per set of de, one column per set of e
+  tune_rules: true         # every cell with a rule becomes an integer parameter
+  ge: {bounds: [0.5, 20], log: true}
+  gde: 0.1
+  gu: {bounds: [-40, 0]}
+```
+A variable's ``centres`` may be given (ordered, in ``[-1, 1]``); else they are even.
+With ``tune: true`` its centres are searched as positive gaps (``symmetric`` halves
+them about 0). A Sugeno output lists ``singletons`` (values or ranges) per set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tuner.controllers.fuzzy import SHAPES, FuzzySystem, Partition, generated_rules
+from tuner.controllers.fuzzy_loop import MODES
+from tuner.reader import Node
+from tuner.values import Tunable, Value, read_value
+
+__all__ = ["FuzzySpec", "read_fuzzy"]
+
+_NO_RULE = (None, "-", "", ".")
+
+
+@dataclass(frozen=True)
+class FuzzySpec:
+    """The structure of a fuzzy loop (what is not a parameter).
+
+    ``centres`` holds fixed centres per variable (``e``, ``de``, ``out``), or None
+    where they are tuned through gaps; ``rules[i, j]`` is the consequent index for
+    set i of e and set j of de (-1: no rule); ``tuned_rules`` lists the cells whose
+    consequent is a parameter.
+    """
+
+    mode: str
+    system: FuzzySystem
+    centres: dict[str, np.ndarray | None]
+    symmetric: dict[str, bool]
+    gap_counts: dict[str, int]
+    rules: np.ndarray
+    tuned_rules: tuple[tuple[int, int], ...]
+
+
+def read_fuzzy(node: Node) -> tuple[dict[str, Value], FuzzySpec]:
+    """The parameters (names within the loop) and the structure of a fuzzy loop."""
+    mode = node.get("mode", "pd").string(MODES)
+    kind = node.get("inference", "mamdani").string(("mamdani", "sugeno"))
+    inputs = node.get("inputs")
+    parameters: dict[str, Value] = {}
+    centres: dict[str, np.ndarray | None] = {}
+    symmetric: dict[str, bool] = {}
+    gaps: dict[str, int] = {}
+    partitions = []
+    variables = [("e", inputs.get("e")), ("de", inputs.get("de"))]
+    inputs.done()
+    output_node = node.get("output")
+    if kind == "mamdani":
+        variables.append(("out", output_node))
+    for var, child in variables:
+        partition, fixed, sym, params = _variable(var, child)
+        partitions.append(partition)
+        centres[var], symmetric[var] = fixed, sym
+        if fixed is None:
+            gaps[var] = sum(1 for name in params if ".gap" in name)
+        parameters.update(params)
+    if kind == "sugeno":
+        labels = tuple(output_node.get("sets").string_list())
+        partitions.append(Partition("triangle", labels))
+        values = output_node.get("singletons").elements()
+        if len(values) != len(labels):
+            raise output_node.get("singletons").fail(f"expected {len(labels)} values, one per set")
+        for label, value in zip(labels, values):
+            parameters[f"z.{label}"] = read_value(value)
+        centres["out"] = np.linspace(-1, 1, len(labels))
+        output_node.done()
+    first, second, out = partitions
+    system = FuzzySystem(
+        kind, first, second, out,
+        and_method=node.get("and", "min").string(("min", "product")),
+        implication=node.get("implication", "min").string(("min", "product")),
+        defuzzification=node.get("defuzzification", "centroid").string(
+            ("centroid", "bisector", "mom")),
+        resolution=node.get("resolution", 201).integer(minimum=3))
+    rules = _rules(node.get("rules", "generated"), first, second, out)
+    tuned: tuple[tuple[int, int], ...] = ()
+    if node.get("tune_rules", False).boolean():
+        tuned = tuple((int(i), int(j)) for i, j in np.argwhere(rules >= 0))
+        for i, j in tuned:
+            parameters[f"rule.{i}.{j}"] = Tunable(0, out.size - 1, float(rules[i, j]),
+                                                  integer=True)
+    parameters["ge"] = read_value(node.get("ge"))
+    parameters["gde"] = read_value(node.get("gde"))
+    parameters["gu"] = read_value(node.get("gu"))
+    if mode == "pd+i":
+        parameters["gi"] = read_value(node.get("gi"))
+    return parameters, FuzzySpec(mode, system, centres, symmetric, gaps, rules, tuned)
+
+
+def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,
+                                               dict[str, Value]]:
+    labels = tuple(node.get("sets").string_list())
+    if len(labels) < 2 or len(set(labels)) != len(labels):
+        raise node.get("sets").fail("expected two or more distinct set labels")
+    shape = node.get("shape", "triangle").string(SHAPES)
+    params: dict[str, Value] = {}
+    if shape != "triangle":
+        params[f"{var}.spread"] = read_value(node.get("spread", 0.5))
+    centres = np.linspace(-1.0, 1.0, len(labels))
+    if node.has("centres"):
+        centres = np.array([c.number() for c in node.get("centres").elements()])
+        if centres.size != len(labels) or np.any(np.diff(centres) <= 0) \
+                or centres[0] < -1 or centres[-1] > 1:
+            raise node.get("centres").fail(
+                f"expected {len(labels)} increasing centres within [-1, 1]")
+    sym = node.get("symmetric", False).boolean()
+    tune = node.get("tune", False).boolean()
+    node.done()
+    if not tune:
+        return Partition(shape, labels), centres, sym, params
+    if sym:
+        if len(labels) % 2 == 0 or not np.allclose(centres, -centres[::-1]):
+            raise node.fail("symmetric tuning needs an odd number of sets placed "
+                            "symmetrically about 0")
+        half = centres[len(labels) // 2:]
+        initial = np.diff(half) / (half[-1] - half[0])
+    else:
+        if centres[0] != -1 or centres[-1] != 1:
+            raise node.get("centres").fail("tuned centres start at -1 and end at 1")
+        initial = np.diff(centres) / 2.0
+    for k, g in enumerate(initial):
+        params[f"{var}.gap{k + 1}"] = Tunable(g / 3, g * 3, float(g), log=True)
+    return Partition(shape, labels), None, sym, params
+
+
+def _rules(node: Node, first: Partition, second: Partition, out: Partition) -> np.ndarray:
+    """Rule table indexed ``[set of e, set of de]``; the spec lists rows by de."""
+    if node.value == "generated":
+        return generated_rules(first.size, second.size, out.size)
+    rows = node.elements()
+    if len(rows) != second.size:
+        raise node.fail(f"expected {second.size} rows, one per set of de")
+    table = np.full((first.size, second.size), -1, dtype=int)
+    for j, row in enumerate(rows):
+        cells = row.elements()
+        if len(cells) != first.size:
+            raise row.fail(f"expected {first.size} cells, one per set of e")
+        for i, cell in enumerate(cells):
+            if cell.value in _NO_RULE:
+                continue
+            label = cell.string(out.labels)
+            table[i, j] = out.labels.index(label)
+    if not (table >= 0).any():
+        raise node.fail("the table has no rule")
+    return table
