@@ -7,7 +7,8 @@ description: >
   configs/balancing_robot_pid.yaml. The baseline uses hand-chosen scaling gains (see
   configs/gains/nasir2013_flc_baseline.yaml); tuning searches the scaling gains, the
   set centres (symmetric, as positive gaps) and the rule consequents of the position
-  and tilt FLCs. The report also shows the tuned PID of balancing_robot_pid.yaml.
+  and tilt FLCs, starting from Table II and from scaling gains that match the tuned
+  PID's proportional and derivative gains near zero (kp ~ gu ge, kd ~ gu gde). The report also shows the tuned PID of balancing_robot_pid.yaml.
 seed: 1
 plant:
   id: balancing-robot
@@ -37,10 +38,10 @@ controller:
         - [~,  ~,  NS, PS, PS, ~,  ~ ]
         - [~,  NM, NS, PS, PS, ~,  ~ ]
         - [NB, NM, NS, PS, PS, ~,  PM]
-      tune_rules: true
+      tune_rules: {cells: all, start: generated}
       ge: {bounds: [0.1, 10], log: true, initial: 1.0}
-      gde: {bounds: [0.1, 10], log: true, initial: 0.75}
-      gu: {bounds: [-40, 40], initial: -8}
+      gde: {bounds: [0.1, 10], log: true, initial: 2.09}
+      gu: {bounds: [-60, 60], initial: -17}
     - name: tilt
       type: flc
       mode: pd
@@ -61,10 +62,10 @@ controller:
         - [~,  ~,  NS, PS, PS, ~,  ~ ]
         - [~,  NM, NS, PS, PS, ~,  ~ ]
         - [NB, NM, NS, PS, PS, ~,  PM]
-      tune_rules: true
-      ge: {bounds: [1, 50], log: true, initial: 2.0}
-      gde: {bounds: [0.05, 5], log: true, initial: 0.349}
-      gu: {bounds: [-40, -1], initial: -31.5}
+      tune_rules: {cells: all, start: generated}
+      ge: {bounds: [1, 50], log: true, initial: 5.0}
+      gde: {bounds: [0.05, 5], log: true, initial: 0.36}
+      gu: {bounds: [-300, -10], log: true, initial: -87}
     - name: yaw
       type: flc
       mode: pd
@@ -115,7 +116,11 @@ objective:
 optimiser:
   name: cmaes
   budget: 3000
-  options: {popsize: 64}
+  options: {popsize: 64, sigma0: 0.15}
 baseline:
   gains: gains/nasir2013_flc_baseline.yaml
   label: paper FLC (hand-set gains)
+compare:
+  - spec: balancing_robot_pid.yaml
+    gains: gains/balancing_robot_pid_tuned.yaml
+    label: tuned PID

@@ -123,7 +123,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     from tuner.outcome import evaluate_outcome
     from tuner.records import new_run_dir
-    from tuner.tune import baseline_outcome, tune, write_records
+    from tuner.tune import reference_outcomes, tune, write_records
     from tuner.verdict import verdict
 
     started = time.perf_counter()
@@ -156,7 +156,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                f"simulations, seed {seed} -> {out}")
     found = tune(problem, out, budget, seed, name, options, args.quiet)
     tuned = evaluate_outcome(problem, found.best, "tuned")
-    outcomes = [o for o in (baseline_outcome(problem), tuned) if o is not None]
+    outcomes = reference_outcomes(problem) + [tuned]
     run = {"run_id": out.name, "optimiser": name, "seed": seed, "budget": budget,
            "nfev": found.result.nfev, "nit": found.result.nit,
            "message": found.result.message, "interrupted": found.interrupted,

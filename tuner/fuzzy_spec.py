@@ -15,7 +15,8 @@
     de: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: gaussian, spread: 0.6}
   output: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle}
   rules: generated         # or a table: one row per set of de, one column per set of e
-  tune_rules: true         # every cell with a rule becomes an integer parameter
+  tune_rules: true         # every cell with a rule becomes an integer parameter, or
+                           # {cells: all | existing, start: table | generated}
   ge: {bounds: [0.5, 20], log: true}
   gde: 0.1
   gu: {bounds: [-40, 0]}
@@ -101,18 +102,16 @@ def read_fuzzy(node: Node) -> tuple[dict[str, Value], FuzzySpec]:
             ("centroid", "bisector", "mom")),
         resolution=node.get("resolution", 201).integer(minimum=3))
     rules = _rules(node.get("rules", "generated"), first, second, out)
-    tuned: tuple[tuple[int, int], ...] = ()
-    if node.get("tune_rules", False).boolean():
-        tuned = tuple((int(i), int(j)) for i, j in np.argwhere(rules >= 0))
-        for i, j in tuned:
-            parameters[f"rule.{i}.{j}"] = Tunable(0, out.size - 1, float(rules[i, j]),
-                                                  integer=True)
+    tuned = _tuned_rules(node.get("tune_rules", False), rules, first, second, out)
+    for (i, j), (low, start) in tuned.items():
+        parameters[f"rule.{i}.{j}"] = Tunable(low, out.size - 1, start, integer=True,
+                                              value=float(rules[i, j]))
     parameters["ge"] = read_value(node.get("ge"))
     parameters["gde"] = read_value(node.get("gde"))
     parameters["gu"] = read_value(node.get("gu"))
     if mode == "pd+i":
         parameters["gi"] = read_value(node.get("gi"))
-    return parameters, FuzzySpec(mode, system, centres, symmetric, gaps, rules, tuned)
+    return parameters, FuzzySpec(mode, system, centres, symmetric, gaps, rules, tuple(tuned))
 
 
 def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,
@@ -149,6 +148,28 @@ def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,
     for k, g in enumerate(initial):
         params[f"{var}.gap{k + 1}"] = Tunable(g / 3, g * 3, float(g), log=True)
     return Partition(shape, labels), None, sym, params
+
+
+def _tuned_rules(node: Node, rules: np.ndarray, first: Partition, second: Partition,
+                 out: Partition) -> dict[tuple[int, int], tuple[int, float]]:
+    """Tuned cells -> (lowest index, search start); -1 as lowest means "no rule".
+
+    ``tune_rules: true`` tunes the cells that have a rule, starting from the table;
+    ``{cells: all | existing, start: table | generated}`` chooses the cells (all 49:
+    a cell may also hold no rule) and where the search starts.
+    """
+    if not node.is_mapping():
+        if not node.boolean():
+            return {}
+        cells, start = "existing", "table"
+    else:
+        cells = node.get("cells", "existing").string(("existing", "all"))
+        start = node.get("start", "table").string(("table", "generated"))
+        node.done()
+    origin = rules if start == "table" else generated_rules(first.size, second.size, out.size)
+    chosen = np.argwhere(rules >= 0) if cells == "existing" else np.argwhere(rules >= -1)
+    low = 0 if cells == "existing" else -1
+    return {(int(i), int(j)): (low, float(origin[i, j])) for i, j in chosen}
 
 
 def _rules(node: Node, first: Partition, second: Partition, out: Partition) -> np.ndarray:

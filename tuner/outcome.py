@@ -22,6 +22,8 @@ class Outcome:
 
     Attributes
     ----------
+    problem
+        The problem it was evaluated on (its own controller structure).
     label
         What it is: ``tuned``, ``paper (Ziegler-Nichols)``, ...
     values
@@ -30,6 +32,7 @@ class Outcome:
         Its simulation and scores.
     """
 
+    problem: Problem
     label: str
     values: dict[str, float]
     trace: Trace
@@ -43,8 +46,9 @@ class Outcome:
     def loss(self) -> float:
         return float(self.assessment.loss[0])
 
-    def failed_at(self, problem: Problem) -> dict[str, float | None]:
+    def failed_at(self) -> dict[str, float | None]:
         """Time each scenario failed, s (None if it did not fail within its duration)."""
+        problem = self.problem
         out = {}
         k = self.trace.x.shape[0] // problem.n_scenarios
         for s, sc in enumerate(problem.spec.scenarios):
@@ -52,7 +56,7 @@ class Outcome:
             out[sc.name] = t if t <= sc.duration else None
         return out
 
-    def summary(self, problem: Problem) -> dict[str, Any]:
+    def summary(self) -> dict[str, Any]:
         """Plain data for ``summary.json``: metrics per scenario and every constraint."""
         a = self.assessment
         metrics: dict[str, dict[str, dict[str, float]]] = {}
@@ -65,11 +69,12 @@ class Outcome:
             for i, c in enumerate(a.constraints)]
         return {"label": self.label, "feasible": self.feasible, "loss": self.loss,
                 "cost": float(a.cost[0]), "fell": bool(a.fell[0]),
-                "failed_at": self.failed_at(problem), "parameters": self.values,
+                "failed_at": self.failed_at(), "parameters": self.values,
                 "metrics": metrics, "constraints": constraints}
 
-    def write_traces(self, problem: Problem, folder: Path, tag: str) -> list[Path]:
+    def write_traces(self, folder: Path, tag: str) -> list[Path]:
         """One CSV per scenario: time, every state, every input, every reference."""
+        problem = self.problem
         paths = []
         k = self.trace.x.shape[0] // problem.n_scenarios
         plant = problem.plant
@@ -93,4 +98,4 @@ def evaluate_outcome(problem: Problem, values: dict[str, float], label: str) -> 
     """Simulate one controller and score it with the report's metrics."""
     batch = {name: np.array([v]) for name, v in values.items()}
     trace, assessment = problem.evaluate(batch, REPORT_METRICS)
-    return Outcome(label, {k: float(v) for k, v in values.items()}, trace, assessment)
+    return Outcome(problem, label, {k: float(v) for k, v in values.items()}, trace, assessment)

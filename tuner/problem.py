@@ -193,7 +193,8 @@ def build(spec: Spec) -> Problem:
         if isinstance(v, Tunable):
             p = Parameter(name, v.low, v.high, v.log, v.initial, v.integer)
             parameters.append(p)
-            values[name] = float(p.decode(np.array(0.5)) if v.initial is None else v.initial)
+            start = p.decode(np.array(0.5)) if v.initial is None else v.initial
+            values[name] = float(start if v.value is None else v.value)
         else:
             values[name] = float(v)
 

@@ -52,7 +52,7 @@ def markdown_report(problem: Problem, outcomes: list[Outcome], run: dict[str, An
     for o in outcomes:
         met = int(o.assessment.passed[0].sum())
         total = len(o.assessment.constraints)
-        fell = [f"{name} at {t:.2f} s" for name, t in o.failed_at(problem).items()
+        fell = [f"{name} at {t:.2f} s" for name, t in o.failed_at().items()
                 if t is not None]
         state = "meets every constraint" if o.feasible else (
             f"fails: falls ({', '.join(fell)})" if fell else f"fails {total - met} of {total} constraints")
@@ -94,8 +94,8 @@ def _scenario_tables(problem: Problem, sc: Any, outcomes: list[Outcome]) -> list
             bound = bounds.get((signal, m))
             cells = []
             for o in outcomes:
-                fell = o.failed_at(problem)[sc.name] is not None
-                value = float(o.assessment.metrics[(sc.name, signal, m)][0])
+                fell = o.failed_at()[sc.name] is not None
+                value = float(o.assessment.metrics.get((sc.name, signal, m), [math.nan])[0])
                 text = "fell" if fell else format_value(value)
                 if bound is not None and not fell:
                     text += " ✓" if math.isfinite(value) and value <= bound else " ✗"
@@ -107,13 +107,16 @@ def _scenario_tables(problem: Problem, sc: Any, outcomes: list[Outcome]) -> list
 
 
 def _gains_table(problem: Problem, outcomes: list[Outcome]) -> list[str]:
-    bounds = {p.name: p for p in problem.space.parameters}
+    ranges = {}
+    for o in reversed(outcomes):
+        ranges.update({p.name: p for p in o.problem.space.parameters})
+    names = list(dict.fromkeys(n for o in outcomes for n in o.values))
     out = ["## Parameters", "", "| Parameter | Search range | "
            + " | ".join(o.label for o in outcomes) + " |",
            "|---|---|" + "---|" * len(outcomes)]
-    for name in problem.values:
-        p = bounds.get(name)
+    for name in names:
+        p = ranges.get(name)
         rng = f"[{p.low:g}, {p.high:g}]" + (" log" if p.log else "") if p else "fixed"
-        out.append(f"| {name} | {rng} | "
-                   + " | ".join(format_value(o.values[name]) for o in outcomes) + " |")
+        cells = [format_value(o.values[name]) if name in o.values else "" for o in outcomes]
+        out.append(f"| {name} | {rng} | " + " | ".join(cells) + " |")
     return out + [""]

@@ -26,7 +26,7 @@ from tuner.values import Tunable, Value, read_value
 
 __all__ = [
     "Tunable", "LoopSpec", "ControllerSpec", "PlantSpec", "ChannelSpec", "ScenarioSpec",
-    "CostTerm", "OptimiserSpec", "Spec", "load", "load_text", "read_gains_file",
+    "CostTerm", "OptimiserSpec", "CompareSpec", "Spec", "load", "load_text", "read_gains_file",
 ]
 
 LOOP_TYPES = {
@@ -128,6 +128,19 @@ class OptimiserSpec:
 
 
 @dataclass(frozen=True)
+class CompareSpec:
+    """Another spec's controller to set beside this one's in the report.
+
+    Its spec must have the same scenarios (names, in order); ``gains`` are its
+    parameter values.
+    """
+
+    spec: Path
+    gains: Path
+    label: str
+
+
+@dataclass(frozen=True)
 class Spec:
     """A whole tuning job.
 
@@ -148,6 +161,7 @@ class Spec:
     optimiser: OptimiserSpec
     baseline: Path | None
     baseline_label: str
+    compare: tuple[CompareSpec, ...]
     source: Path | None
 
     def to_dict(self) -> dict[str, Any]:
@@ -197,18 +211,21 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         raise objective.get("margin").fail("expected a fraction below 1")
     if root.has("objective"):
         objective.done()
+    base_dir = source.parent if source is not None else Path.cwd()
     baseline_node = root.get("baseline", {})
     baseline = None
     label = "baseline"
     if root.has("baseline"):
         baseline_node.mapping()
-        rel = Path(baseline_node.get("gains").string())
-        base_dir = source.parent if source is not None else Path.cwd()
-        baseline = rel if rel.is_absolute() else (base_dir / rel)
-        if not baseline.is_file():
-            raise baseline_node.get("gains").fail(f"no such file: {baseline}")
+        baseline = _file(baseline_node.get("gains"), base_dir)
         label = baseline_node.get("label", "baseline").string()
         baseline_node.done()
+    compare = []
+    for item in root.get("compare", []).elements():
+        compare.append(CompareSpec(_file(item.get("spec"), base_dir),
+                                   _file(item.get("gains"), base_dir),
+                                   item.get("label").string()))
+        item.done()
     spec = Spec(
         name=root.get("name", source.stem if source else "spec").string(),
         description=root.get("description", "").string(),
@@ -216,7 +233,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         plant=plant, dt=dt, controller=controller, scenarios=scenarios, cost=cost,
         margin=margin,
         optimiser=_optimiser(root.get("optimiser", {})),
-        baseline=baseline, baseline_label=label, source=source,
+        baseline=baseline, baseline_label=label, compare=tuple(compare), source=source,
     )
     root.done()
     return spec
@@ -394,6 +411,15 @@ def _optimiser(node: Node) -> OptimiserSpec:
         options[key] = child.value
     node.done()
     return OptimiserSpec(name, budget, options)
+
+
+def _file(node: Node, base_dir: Path) -> Path:
+    """An existing file, relative to the spec's folder."""
+    rel = Path(node.string())
+    path = rel if rel.is_absolute() else base_dir / rel
+    if not path.is_file():
+        raise node.fail(f"no such file: {path}")
+    return path
 
 
 def _nonempty(node: Node) -> list[Node]:

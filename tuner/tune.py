@@ -20,12 +20,13 @@ from objectives.specs import INFEASIBLE
 from tuner.errors import SpecError
 from tuner.optimisers import OptimizeResult, get_optimiser
 from tuner.outcome import Outcome, evaluate_outcome
-from tuner.problem import Problem
+from tuner.problem import Problem, build
 from tuner.records import (append_history, package_versions, write_gains, write_json,
                            write_text)
 from tuner.report import markdown_report
+from tuner.spec import load, read_gains_file
 
-__all__ = ["TuneResult", "tune", "write_records", "baseline_outcome", "SIGN_CONVENTION"]
+__all__ = ["TuneResult", "tune", "write_records", "reference_outcomes", "SIGN_CONVENTION"]
 
 SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
                    "mix.<input>.<loop> is the weight of a loop's output in a plant input.")
@@ -92,18 +93,31 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
     for o in outcomes:
-        o.write_traces(problem, run_dir / "traces", _slug(o.label))
+        o.write_traces(run_dir / "traces", _slug(o.label))
     write_json(run_dir / "summary.json", {
         **run, "spec": problem.spec.name, "versions": package_versions(),
-        "check": check_lines, "controllers": [o.summary(problem) for o in outcomes]})
+        "check": check_lines, "controllers": [o.summary() for o in outcomes]})
     write_text(run_dir / "report.md", markdown_report(problem, outcomes, run, check_lines))
 
 
-def baseline_outcome(problem: Problem) -> Outcome | None:
-    """The spec's baseline controller evaluated, or None when the spec has none."""
-    if problem.spec.baseline is None:
-        return None
-    return evaluate_outcome(problem, problem.baseline_values(), problem.spec.baseline_label)
+def reference_outcomes(problem: Problem) -> list[Outcome]:
+    """The spec's baseline and ``compare`` controllers, evaluated on their own specs.
+
+    A compared spec must have the same scenarios, so the report lines them up.
+    """
+    out = []
+    if problem.spec.baseline is not None:
+        out.append(evaluate_outcome(problem, problem.baseline_values(),
+                                    problem.spec.baseline_label))
+    names = [sc.name for sc in problem.spec.scenarios]
+    for i, item in enumerate(problem.spec.compare):
+        other = build(load(item.spec))
+        if [sc.name for sc in other.spec.scenarios] != names:
+            raise SpecError(f"compare[{i}].spec", "expected the same scenarios, in order: "
+                            + ", ".join(names))
+        values = {**other.values, **read_gains_file(item.gains, tuple(other.values))}
+        out.append(evaluate_outcome(other, values, item.label))
+    return out
 
 
 def _slug(label: str) -> str:

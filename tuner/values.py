@@ -15,7 +15,10 @@ class Tunable:
     """A parameter the optimiser searches, within ``[low, high]``.
 
     ``initial`` is where the search starts (None: the middle of the range); ``log``
-    searches the magnitude on a log scale (both bounds of one sign, neither zero).
+    searches the magnitude on a log scale (both bounds of one sign, neither zero);
+    ``integer`` rounds. ``value`` is the spec's own value, used when the parameter
+    is not searched (a baseline, ``evaluate`` without it in the gains file), when
+    it differs from where the search starts (None: ``initial``, else the middle).
     """
 
     low: float
@@ -23,6 +26,7 @@ class Tunable:
     initial: float | None = None
     log: bool = False
     integer: bool = False
+    value: float | None = None
 
 
 Value = float | Tunable

@@ -11,7 +11,10 @@ Partitions
     its feet at the neighbouring centres; trapezoid i has the same feet and a flat
     top spanning ``plateau`` of the gap on each side; Gaussian i has mean ``c_i``
     and sigma ``width`` times the mean gap to its neighbours. The first set is open
-    to the left and the last to the right.
+    to the left and the last to the right. An explicit partition instead fixes
+    every set's parameters and shoulder flags (as read from a MATLAB .fis file);
+    the centroid of an explicit triangle output is exact when its sets are shaped
+    like a derived partition, else computed on the grid.
 Rules
     A table ``rules[i, j]``: the output set fired when input 1 is in set i and
     input 2 in set j, or -1 for no rule. Firing strength: ``min`` or ``product`` of
@@ -103,10 +106,57 @@ def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Partition:
-    """The sets of one variable: shape, labels, and which sets are shoulders."""
+    """The sets of one variable: shape, labels, and which sets are shoulders.
+
+    By default the sets' shape parameters derive from centres and a spread given
+    at evaluation (see ``partition_parameters``) and only the end sets are
+    shoulders. An *explicit* partition (``Partition.explicit``) instead carries
+    fixed parameters and shoulder flags per set and ignores the centres and
+    spread it is given.
+
+    Parameters
+    ----------
+    shape
+        ``triangle``, ``trapezoid`` or ``gaussian``.
+    labels
+        Set names, in set order.
+    params
+        Explicit partitions: the shape's parameters, one tuple per parameter
+        (``(a, b, c)``, ``(a, b, c, d)`` or ``(mean, sigma)``), each with one value
+        per set, on the universe's scale; None otherwise.
+    left, right
+        Explicit partitions: per set, whether it is a shoulder on that side.
+    """
 
     shape: str
     labels: tuple[str, ...]
+    params: tuple[tuple[float, ...], ...] | None = None
+    left: tuple[bool, ...] | None = None
+    right: tuple[bool, ...] | None = None
+
+    @classmethod
+    def explicit(cls, shape: str, labels: tuple[str, ...],
+                 params: tuple[tuple[float, ...], ...] | list,
+                 left: tuple[bool, ...] | list, right: tuple[bool, ...] | list) -> Partition:
+        """A partition with fixed shape parameters ``params[k][i]`` (parameter k, set i).
+
+        Raises ValueError when the shape is unknown or the sizes do not match.
+        """
+        if shape not in SHAPES:
+            raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+        labels = tuple(labels)
+        count = {"triangle": 3, "trapezoid": 4, "gaussian": 2}[shape]
+        params = tuple(tuple(float(v) for v in row) for row in params)
+        left, right = tuple(bool(v) for v in left), tuple(bool(v) for v in right)
+        if len(params) != count or any(len(row) != len(labels) for row in params) \
+                or len(left) != len(labels) or len(right) != len(labels):
+            raise ValueError(f"a {shape} partition of {len(labels)} sets needs {count} "
+                             f"parameter rows and shoulder flags of {len(labels)} values each")
+        return cls(shape, labels, params, left, right)
+
+    @property
+    def is_explicit(self) -> bool:
+        return self.params is not None
 
     @property
     def size(self) -> int:
@@ -114,16 +164,48 @@ class Partition:
 
     @property
     def open_left(self) -> np.ndarray:
+        if self.left is not None:
+            return np.array(self.left, dtype=bool)
         return np.arange(self.size) == 0
 
     @property
     def open_right(self) -> np.ndarray:
+        if self.right is not None:
+            return np.array(self.right, dtype=bool)
         return np.arange(self.size) == self.size - 1
+
+    def parameters(self, centres: np.ndarray, spread: np.ndarray | float
+                   ) -> tuple[np.ndarray, ...]:
+        """Shape parameters: the explicit ones ``(n,)`` each, else derived from centres."""
+        if self.params is not None:
+            return tuple(np.array(row) for row in self.params)
+        return partition_parameters(self.shape, centres, spread)
+
+    def triangle_centres(self) -> np.ndarray | None:
+        """Peaks ``(n,)`` of an explicit triangle partition shaped like a derived one.
+
+        That is: increasing peaks, each foot at the neighbouring peak, the first
+        set open to the left and the last to the right only, and the end peaks
+        within ``[-1, 1]``. None when the partition is not explicit or not so shaped.
+        """
+        if self.params is None or self.shape != "triangle" or self.size < 2:
+            return None
+        a, b, c = (np.array(row) for row in self.params)
+        ends = np.arange(self.size)
+        if not (np.array_equal(self.open_left, ends == 0)
+                and np.array_equal(self.open_right, ends == self.size - 1)
+                and np.all(np.diff(b) > 0) and b[0] >= -1.0 and b[-1] <= 1.0
+                and np.array_equal(a[1:], b[:-1]) and np.array_equal(c[:-1], b[1:])):
+            return None
+        return b
 
     def memberships(self, x: np.ndarray, centres: np.ndarray,
                     spread: np.ndarray | float) -> np.ndarray:
-        """``(R, n)`` memberships of ``x`` (R,) for centres ``(n,)`` or ``(R, n)``."""
-        params = partition_parameters(self.shape, centres, spread)
+        """``(R, n)`` memberships of ``x`` (R,) for centres ``(n,)`` or ``(R, n)``.
+
+        An explicit partition ignores ``centres`` and ``spread``.
+        """
+        params = self.parameters(centres, spread)
         return membership(self.shape, x, params, self.open_left, self.open_right)
 
 
@@ -180,7 +262,8 @@ class FuzzySystem:
         rules
             Consequent indices ``(n1, n2)`` or ``(R, n1, n2)``; -1 is no rule.
         centres
-            Centres of input 1, input 2 and output sets, each ``(n,)`` or ``(R, n)``.
+            Centres of input 1, input 2 and output sets, each ``(n,)`` or ``(R, n)``
+            (ignored, and may be None, for an explicit partition).
         spreads
             Plateau fraction or width factor of each of the three partitions.
         singletons
@@ -201,7 +284,10 @@ class FuzzySystem:
         one_hot = rules[:, :, None] == np.arange(self.output.size)[None, None, :]
         strength = np.max(np.where(one_hot, w[:, :, None], 0.0), axis=1)  # (R, n_out)
         if self.output.shape == "triangle" and self.defuzzification == "centroid":
-            return _triangle_centroid(strength, np.atleast_2d(centres[2]), self.implication)
+            peaks = (self.output.triangle_centres() if self.output.is_explicit
+                     else centres[2])
+            if peaks is not None:
+                return _triangle_centroid(strength, np.atleast_2d(peaks), self.implication)
         grid = self.grid
         mu_out = self._output_grid(centres[2], spreads[2], grid)  # (R|1, n_out, G)
         if self.implication == "product":
@@ -213,7 +299,8 @@ class FuzzySystem:
 
     def _output_grid(self, centres: np.ndarray, spread: np.ndarray | float,
                      grid: np.ndarray) -> np.ndarray:
-        params = partition_parameters(self.output.shape, np.atleast_2d(centres), spread)
+        params = tuple(np.atleast_2d(p) for p in
+                       self.output.parameters(np.atleast_2d(centres), spread))
         rows = params[0].shape[0]
         flat = [np.repeat(p, grid.size, axis=0) for p in params]
         mu = membership(self.output.shape, np.tile(grid, rows), tuple(flat),
@@ -243,25 +330,25 @@ def _triangle_centroid(strength: np.ndarray, centres: np.ndarray, implication: s
                        ) -> np.ndarray:
     """Exact centroid of the max-aggregate of cut (or scaled) triangle partition sets.
 
-    Only neighbouring sets overlap, so between centres ``c_k`` and ``c_{k+1}`` the
-    aggregate is ``max(cut(a, 1 - t), cut(b, t))`` with ``t`` the position in the
-    gap and ``a, b`` the two sets' strengths; it is linear between the candidate
-    kinks {0, 1, 1 - a, b, 1/2, a, 1 - b, a / (a + b)}, which are integrated
-    exactly. Left of ``c_0`` and right of ``c_{n-1}`` the shoulders hold their
-    strength up to the universe ends.
+    Only neighbouring sets overlap, so on the gap between centres ``c_k`` and
+    ``c_{k+1}`` (position ``t`` in ``[0, 1]``) the aggregate is ``max(f, g)`` with
+    ``f = cut(a, 1 - t)``, ``g = cut(b, t)`` and ``a``, ``b`` the two sets'
+    strengths; since ``max(f, g) = f + g - min(f, g)``, its area and moment are
+    sums of closed-form integrals. Left of ``c_0`` and right of ``c_{n-1}`` the
+    shoulders hold their strength up to the universe ends.
     """
-    a, b = strength[:, :-1, None], strength[:, 1:, None]
-    kinks = np.concatenate([np.zeros_like(a), np.ones_like(a), 1 - a, b, 0.5 + 0 * a, a,
-                            1 - b, a / np.maximum(a + b, _TINY)], axis=-1)
-    t = np.sort(np.clip(kinks, 0.0, 1.0), axis=-1)
+    a, b = strength[:, :-1], strength[:, 1:]
     if implication == "product":
-        h = np.maximum(a * (1 - t), b * t)
+        cross = a / np.maximum(a + b, _TINY)  # where a (1 - t) = b t
+        area_t = 0.5 * (a + b) - (0.5 * b * cross**2 + 0.5 * a * (1 - cross) ** 2)
+        moment_t = (a / 6 + b / 3
+                    - (b * cross**3 / 3 + a * (1 / 6 - cross**2 / 2 + cross**3 / 3)))
     else:
-        h = np.maximum(np.minimum(a, 1 - t), np.minimum(b, t))
-    dt = np.diff(t, axis=-1)
-    area_t = (dt / 2 * (h[..., :-1] + h[..., 1:])).sum(axis=-1)
-    moment_t = (dt / 6 * (t[..., :-1] * (2 * h[..., :-1] + h[..., 1:])
-                          + t[..., 1:] * (h[..., :-1] + 2 * h[..., 1:]))).sum(axis=-1)
+        m = np.minimum(np.minimum(a, b), 0.5)  # min(f, g) = min(m, t, 1 - t)
+        s = 1 - a
+        area_t = a * s + a**2 / 2 + b**2 / 2 + b * (1 - b) - (m - m**2)
+        moment_t = (a * s**2 / 2 + 1 / 6 - (s**2 / 2 - s**3 / 3)
+                    + b**3 / 3 + b * (1 - b**2) / 2 - 0.5 * (m - m**2))
     p = np.broadcast_to(centres[:, :-1], area_t.shape)
     gap = np.broadcast_to(np.diff(centres, axis=-1), area_t.shape)
     area = (gap * area_t).sum(axis=1)

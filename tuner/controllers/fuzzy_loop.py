@@ -133,7 +133,7 @@ class FuzzyLoop:
                                       for i, j in self.tuned_rules])
             table = np.broadcast_to(self.rules, (rows,) + self.rules.shape).copy()
             table[:, cells[:, 0], cells[:, 1]] = np.clip(
-                np.rint(values), 0, self.system.output.size - 1).astype(int)
+                np.rint(values), -1, self.system.output.size - 1).astype(int)
         out[f"{n}#rules"] = table
         if self.system.kind == "sugeno":
             out[f"{n}#singletons"] = np.column_stack(
