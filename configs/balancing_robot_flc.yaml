@@ -1,14 +1,18 @@
 name: balancing_robot_flc
 description: >
-  Seed 001 (001_5e3883cd1a86e2ac.txt, Nasir et al.) with the paper's fuzzy controllers:
-  three PD-like Mamdani FLCs (position x, tilt theta, yaw delta), each with 7 evenly
-  spaced triangular sets on e and delta-e and the 35 rules of Table II, their outputs
-  summed into both motor voltages, |V| <= 20 V. Same scenarios and specifications as
-  configs/balancing_robot_pid.yaml. The baseline uses hand-chosen scaling gains (see
-  configs/gains/nasir2013_flc_baseline.yaml); tuning searches the scaling gains, the
-  set centres (symmetric, as positive gaps) and the rule consequents of the position
-  and tilt FLCs, starting from Table II and from scaling gains that match the tuned
-  PID's proportional and derivative gains near zero (kp ~ gu ge, kd ~ gu gde). The report also shows the tuned PID of balancing_robot_pid.yaml.
+  Seed 001 (001_5e3883cd1a86e2ac.txt, Nasir et al.) with its three summed Mamdani
+  FLCs (position x, tilt theta, yaw delta; 7 triangular sets on e and delta-e),
+  |V| <= 20 V, on the scenarios and specifications of configs/balancing_robot_pid.yaml.
+  The position and tilt FLCs are PD+I (seed 000's form: the fuzzy PD plus an
+  integral gain): with PD-like FLCs alone, as with any PD-PD (state feedback) law,
+  no candidate found met the 10 % tilt-overshoot bound (best 12.9 %), and the tuned
+  PID needs its tilt integral for it too. Tuned: the scaling gains, the set centres
+  (symmetric about zero, as positive gaps) and all 49 rule consequents (odd
+  symmetric, so 24 per FLC) of the position and tilt FLCs. The search starts from
+  the diagonal PD-like rule table and scaling gains that match the tuned PID's
+  proportional and derivative gains near zero (kp ~ gu ge, kd ~ gu gde). The
+  baseline is the paper's FLC with Table II (configs/nasir2013_flc.yaml); the
+  report also shows the tuned PID of balancing_robot_pid.yaml.
 seed: 1
 plant:
   id: balancing-robot
@@ -20,7 +24,7 @@ controller:
   loops:
     - name: position
       type: flc
-      mode: pd
+      mode: pd+i
       measure: x
       inference: mamdani
       and: min
@@ -30,21 +34,15 @@ controller:
         e:  {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
         de: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
       output: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle}
-      rules:                 # seed 001's Table II: rows delta-e NB..PB, columns e NB..PB
-        - [NB, NM, NS, NS, PS, PM, PB]
-        - [~,  NM, NS, NS, PS, PM, ~ ]
-        - [~,  ~,  NS, NS, PS, ~,  ~ ]
-        - [NB, NM, NS, ZE, PS, PM, PB]
-        - [~,  ~,  NS, PS, PS, ~,  ~ ]
-        - [~,  NM, NS, PS, PS, ~,  ~ ]
-        - [NB, NM, NS, PS, PS, ~,  PM]
-      tune_rules: {cells: all, start: generated}
-      ge: {bounds: [0.1, 10], log: true, initial: 1.0}
-      gde: {bounds: [0.1, 10], log: true, initial: 2.09}
-      gu: {bounds: [-60, 60], initial: -17}
+      rules: generated       # the search starts from the diagonal PD-like table
+      tune_rules: {cells: all, symmetric: true}
+      ge: {bounds: [0.05, 10], log: true, initial: 0.28}
+      gde: {bounds: [0.05, 10], log: true, initial: 0.59}
+      gu: {bounds: [-100, 100], initial: -60}
+      gi: {bounds: [-5, 5], initial: 0.41}
     - name: tilt
       type: flc
-      mode: pd
+      mode: pd+i
       measure: theta
       inference: mamdani
       and: min
@@ -54,18 +52,12 @@ controller:
         e:  {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
         de: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
       output: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle}
-      rules:                 # seed 001's Table II: rows delta-e NB..PB, columns e NB..PB
-        - [NB, NM, NS, NS, PS, PM, PB]
-        - [~,  NM, NS, NS, PS, PM, ~ ]
-        - [~,  ~,  NS, NS, PS, ~,  ~ ]
-        - [NB, NM, NS, ZE, PS, PM, PB]
-        - [~,  ~,  NS, PS, PS, ~,  ~ ]
-        - [~,  NM, NS, PS, PS, ~,  ~ ]
-        - [NB, NM, NS, PS, PS, ~,  PM]
-      tune_rules: {cells: all, start: generated}
+      rules: generated       # the search starts from the diagonal PD-like table
+      tune_rules: {cells: all, symmetric: true}
       ge: {bounds: [1, 50], log: true, initial: 5.0}
       gde: {bounds: [0.05, 5], log: true, initial: 0.36}
       gu: {bounds: [-300, -10], log: true, initial: -87}
+      gi: {bounds: [-50, 50], initial: 7.9}
     - name: yaw
       type: flc
       mode: pd
@@ -116,10 +108,11 @@ objective:
 optimiser:
   name: cmaes
   budget: 3000
-  options: {popsize: 64, sigma0: 0.15}
+  options: {popsize: 32, sigma0: 0.1}
 baseline:
+  spec: nasir2013_flc.yaml
   gains: gains/nasir2013_flc_baseline.yaml
-  label: paper FLC (hand-set gains)
+  label: paper FLC (Table II)
 compare:
   - spec: balancing_robot_pid.yaml
     gains: gains/balancing_robot_pid_tuned.yaml

@@ -1,4 +1,4 @@
-"""Command line: ``tuner tune | evaluate | check | validate | list``.
+"""Command line: ``tuner tune | evaluate | export | check | validate | list``.
 
 Exit status: 0 success (the spec is met), 1 the spec is not met (or is infeasible),
 2 bad input, reported as one line ``path: message`` on stderr.
@@ -172,6 +172,35 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return EXIT_OK if tuned.feasible else EXIT_NOT_MET
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    import json
+
+    from tuner.controllers.fuzzy_loop import FuzzyLoop
+    from tuner.fis import write_fis
+    from tuner.problem import build
+    from tuner.records import write_text
+    from tuner.spec import load_text, read_gains_file
+
+    run = Path(args.run)
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+        text = (run / "input.yaml").read_text()
+    except (OSError, ValueError):
+        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
+    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
+    problem = build(load_text(text, source=source))
+    values = {**problem.values, **read_gains_file(run / "gains.yaml", tuple(problem.values))}
+    loops = [loop for loop in problem.controller.loops if isinstance(loop, FuzzyLoop)]
+    if not loops:
+        raise SpecError(str(run), "the run's controller has no fuzzy loop to export")
+    out = Path(args.out) if args.out else run / "export"
+    for loop in loops:
+        path = out / f"{loop.name}.fis"
+        write_text(path, write_fis(loop, values, f"{problem.spec.name}_{loop.name}"))
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
 def _print_constraints(outcome) -> None:
     a = outcome.assessment
     from tuner.report import format_value
@@ -199,6 +228,10 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
     "evaluate": (cmd_evaluate, "score a gains file against the spec; write metrics and traces", [
         _SPEC, (("--gains",), {"required": True, "metavar": "FILE", "help": "gains YAML"}),
         _OUT]),
+    "export": (cmd_export, "write a run's tuned fuzzy loops as MATLAB .fis files", [
+        (("run",), {"metavar": "RUN", "help": "run directory (results/<run-id>)"}),
+        (("--format",), {"choices": ["fis"], "default": "fis", "help": "file format"}),
+        (("--out",), {"metavar": "DIR", "help": "folder (default RUN/export)"})]),
     "check": (cmd_check, "ask whether any admissible input can meet each scenario", [_SPEC]),
     "validate": (cmd_validate, "load and check a spec without running it", [_SPEC]),
     "list": (cmd_list, "list plants, controllers, optimisers and metrics", []),

@@ -21,7 +21,8 @@
   gde: 0.1
   gu: {bounds: [-40, 0]}
 ```
-A variable's ``centres`` may be given (ordered, in ``[-1, 1]``); else they are even.
+``fis: controller.fis`` instead takes the sets, rules and methods from a MATLAB
+``.fis`` file (its ranges give the default scaling gains). A variable's ``centres`` may be given (ordered, in ``[-1, 1]``); else they are even.
 With ``tune: true`` its centres are searched as positive gaps (``symmetric`` halves
 them about 0). A Sugeno output lists ``singletons`` (values or ranges) per set.
 """
@@ -29,11 +30,13 @@ them about 0). A Sugeno output lists ``singletons`` (values or ranges) per set.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from tuner.controllers.fuzzy import SHAPES, FuzzySystem, Partition, generated_rules
 from tuner.controllers.fuzzy_loop import MODES
+from tuner.fis import read_fis
 from tuner.reader import Node
 from tuner.values import Tunable, Value, read_value
 
@@ -59,10 +62,16 @@ class FuzzySpec:
     gap_counts: dict[str, int]
     rules: np.ndarray
     tuned_rules: tuple[tuple[int, int], ...]
+    mirror_rules: bool = False
 
 
-def read_fuzzy(node: Node) -> tuple[dict[str, Value], FuzzySpec]:
-    """The parameters (names within the loop) and the structure of a fuzzy loop."""
+def read_fuzzy(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]:
+    """The parameters (names within the loop) and the structure of a fuzzy loop.
+
+    ``base_dir`` is the spec's folder, where a ``fis:`` file is looked for.
+    """
+    if node.has("fis"):
+        return _imported(node, base_dir)
     mode = node.get("mode", "pd").string(MODES)
     kind = node.get("inference", "mamdani").string(("mamdani", "sugeno"))
     inputs = node.get("inputs")
@@ -102,7 +111,7 @@ def read_fuzzy(node: Node) -> tuple[dict[str, Value], FuzzySpec]:
             ("centroid", "bisector", "mom")),
         resolution=node.get("resolution", 201).integer(minimum=3))
     rules = _rules(node.get("rules", "generated"), first, second, out)
-    tuned = _tuned_rules(node.get("tune_rules", False), rules, first, second, out)
+    tuned, mirror = _tuned_rules(node.get("tune_rules", False), rules, first, second, out)
     for (i, j), (low, start) in tuned.items():
         parameters[f"rule.{i}.{j}"] = Tunable(low, out.size - 1, start, integer=True,
                                               value=float(rules[i, j]))
@@ -111,7 +120,45 @@ def read_fuzzy(node: Node) -> tuple[dict[str, Value], FuzzySpec]:
     parameters["gu"] = read_value(node.get("gu"))
     if mode == "pd+i":
         parameters["gi"] = read_value(node.get("gi"))
-    return parameters, FuzzySpec(mode, system, centres, symmetric, gaps, rules, tuple(tuned))
+    if mirror:
+        rules = rules.copy()
+        rules[first.size // 2, second.size // 2] = out.size // 2
+    return parameters, FuzzySpec(mode, system, centres, symmetric, gaps, rules, tuple(tuned),
+                                 mirror)
+
+
+def _imported(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]:
+    """A fuzzy loop whose sets, rules and methods come from a MATLAB ``.fis`` file.
+
+    The file's ranges give the default scaling gains (``ge``, ``gde``, ``gu``), which
+    the spec may override with values or ranges; ``tune_rules`` works as usual.
+    """
+    rel = Path(node.get("fis").string())
+    path = rel if rel.is_absolute() else base_dir / rel
+    try:
+        fis = read_fis(path.read_text())
+    except OSError as exc:
+        raise node.get("fis").fail(f"cannot read {path}: {exc.strerror}") from None
+    except ValueError as exc:
+        raise node.get("fis").fail(f"{path}: {exc}") from None
+    mode = node.get("mode", "pd").string(MODES)
+    system = fis.system
+    rules = fis.rules
+    first, second, out = system.first, system.second, system.output
+    parameters: dict[str, Value] = {}
+    tuned, mirror = _tuned_rules(node.get("tune_rules", False), rules, first, second, out)
+    for (i, j), (low, start) in tuned.items():
+        parameters[f"rule.{i}.{j}"] = Tunable(low, out.size - 1, start, integer=True,
+                                              value=float(rules[i, j]))
+    if system.kind == "sugeno":
+        for label, value in zip(out.labels, fis.singletons):
+            parameters[f"z.{label}"] = float(value)
+    for key, default in (("ge", fis.ge), ("gde", fis.gde), ("gu", fis.gu)):
+        parameters[key] = read_value(node.get(key, default))
+    if mode == "pd+i":
+        parameters["gi"] = read_value(node.get("gi"))
+    centres = {"e": None, "de": None, "out": None}
+    return parameters, FuzzySpec(mode, system, centres, {}, {}, rules, tuple(tuned), mirror)
 
 
 def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,
@@ -151,25 +198,35 @@ def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,
 
 
 def _tuned_rules(node: Node, rules: np.ndarray, first: Partition, second: Partition,
-                 out: Partition) -> dict[tuple[int, int], tuple[int, float]]:
-    """Tuned cells -> (lowest index, search start); -1 as lowest means "no rule".
+                 out: Partition) -> tuple[dict[tuple[int, int], tuple[int, float]], bool]:
+    """Tuned cells -> (lowest index, search start), and whether the table is mirrored.
 
     ``tune_rules: true`` tunes the cells that have a rule, starting from the table;
-    ``{cells: all | existing, start: table | generated}`` chooses the cells (all 49:
-    a cell may also hold no rule) and where the search starts.
+    ``{cells: all | existing, start: table | generated, symmetric: bool}`` chooses
+    the cells (``all``: a cell may also hold no rule, index -1), where the search
+    starts, and odd symmetry: only the first half of the cells are parameters, the
+    cell mirrored through the centre takes the mirrored set
+    (``rule[n1-1-i, n2-1-j] = n_out-1-rule[i, j]``) and the centre cell is the
+    middle set.
     """
     if not node.is_mapping():
         if not node.boolean():
-            return {}
-        cells, start = "existing", "table"
+            return {}, False
+        cells, start, mirror = "existing", "table", False
     else:
         cells = node.get("cells", "existing").string(("existing", "all"))
         start = node.get("start", "table").string(("table", "generated"))
+        mirror = node.get("symmetric", False).boolean()
         node.done()
+        if mirror and not (first.size % 2 and second.size % 2 and out.size % 2):
+            raise node.get("symmetric").fail("symmetric rules need odd numbers of sets")
     origin = rules if start == "table" else generated_rules(first.size, second.size, out.size)
     chosen = np.argwhere(rules >= 0) if cells == "existing" else np.argwhere(rules >= -1)
+    if mirror:
+        half = (first.size * second.size) // 2
+        chosen = [(i, j) for i, j in chosen if i * second.size + j < half]
     low = 0 if cells == "existing" else -1
-    return {(int(i), int(j)): (low, float(origin[i, j])) for i, j in chosen}
+    return {(int(i), int(j)): (low, float(origin[i, j])) for i, j in chosen}, mirror
 
 
 def _rules(node: Node, first: Partition, second: Partition, out: Partition) -> np.ndarray:

@@ -21,7 +21,7 @@ from tuner.errors import SpecError
 from tuner.signals import Signal
 from tuner.simulate import Schedule, Trace, simulate
 from tuner.space import Parameter, Space
-from tuner.spec import LoopSpec, Spec, Tunable, read_gains_file
+from tuner.spec import LoopSpec, Spec, Tunable
 
 __all__ = ["Problem", "build", "REPORT_METRICS"]
 
@@ -74,12 +74,6 @@ class Problem:
         out = {name: np.full(z.shape[0], v) for name, v in self.values.items()}
         out.update(self.space.decode(z))
         return out
-
-    def baseline_values(self) -> dict[str, float]:
-        """Parameter values of the spec's baseline gains file (spec values elsewhere)."""
-        if self.spec.baseline is None:
-            raise SpecError("baseline", "the spec names no baseline gains file")
-        return {**self.values, **read_gains_file(self.spec.baseline, tuple(self.values))}
 
     def simulate(self, values: dict[str, Any]) -> Trace:
         """Simulate K candidates (``(K,)`` arrays or scalars per parameter) on every scenario."""
@@ -223,7 +217,7 @@ def _loop(spec: LoopSpec, dt: float) -> PIDLoop | FuzzyLoop:
                        spec.output_limits)
     f = spec.fuzzy
     return FuzzyLoop(spec.name, dt, f.mode, f.system, f.centres, f.symmetric, f.gap_counts,
-                     f.rules, f.tuned_rules, spec.output_limits)
+                     f.rules, f.tuned_rules, spec.output_limits, f.mirror_rules)
 
 
 def _batch_size(values: dict[str, Any]) -> int:

@@ -129,13 +129,14 @@ class OptimiserSpec:
 
 @dataclass(frozen=True)
 class CompareSpec:
-    """Another spec's controller to set beside this one's in the report.
+    """A controller to set beside the tuned one in the report: the baseline, or others.
 
-    Its spec must have the same scenarios (names, in order); ``gains`` are its
-    parameter values.
+    ``spec`` is the spec that defines its structure (None: this spec); it must
+    have the same scenarios (names, in order). ``gains`` are its parameter values
+    (the spec's own values fill in the rest).
     """
 
-    spec: Path
+    spec: Path | None
     gains: Path
     label: str
 
@@ -159,8 +160,7 @@ class Spec:
     cost: tuple[CostTerm, ...]
     margin: float
     optimiser: OptimiserSpec
-    baseline: Path | None
-    baseline_label: str
+    baseline: CompareSpec | None
     compare: tuple[CompareSpec, ...]
     source: Path | None
 
@@ -190,7 +190,8 @@ def load_text(text: str, source: Path | None = None) -> Spec:
     root = Node(document).mapping()
     plant = _plant(root.get("plant"))
     plant_cls = plants.plant_class(plant.id)
-    controller = _controller(root.get("controller"), plant_cls)
+    base_dir = source.parent if source is not None else Path.cwd()
+    controller = _controller(root.get("controller"), plant_cls, base_dir)
     scenarios = tuple(_scenario(n, plant_cls, controller)
                       for n in _nonempty(root.get("scenarios")))
     _unique([s.name for s in scenarios], root.get("scenarios"), "scenario")
@@ -211,21 +212,10 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         raise objective.get("margin").fail("expected a fraction below 1")
     if root.has("objective"):
         objective.done()
-    base_dir = source.parent if source is not None else Path.cwd()
-    baseline_node = root.get("baseline", {})
-    baseline = None
-    label = "baseline"
-    if root.has("baseline"):
-        baseline_node.mapping()
-        baseline = _file(baseline_node.get("gains"), base_dir)
-        label = baseline_node.get("label", "baseline").string()
-        baseline_node.done()
-    compare = []
-    for item in root.get("compare", []).elements():
-        compare.append(CompareSpec(_file(item.get("spec"), base_dir),
-                                   _file(item.get("gains"), base_dir),
-                                   item.get("label").string()))
-        item.done()
+    baseline = _reference(root.get("baseline"), base_dir, "baseline") \
+        if root.has("baseline") else None
+    compare = tuple(_reference(item, base_dir, "compared")
+                    for item in root.get("compare", []).elements())
     spec = Spec(
         name=root.get("name", source.stem if source else "spec").string(),
         description=root.get("description", "").string(),
@@ -233,7 +223,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         plant=plant, dt=dt, controller=controller, scenarios=scenarios, cost=cost,
         margin=margin,
         optimiser=_optimiser(root.get("optimiser", {})),
-        baseline=baseline, baseline_label=label, compare=tuple(compare), source=source,
+        baseline=baseline, compare=compare, source=source,
     )
     root.done()
     return spec
@@ -283,9 +273,9 @@ def _plant(node: Node) -> PlantSpec:
     return PlantSpec(plant_id, params, full)
 
 
-def _controller(node: Node, plant_cls: type) -> ControllerSpec:
+def _controller(node: Node, plant_cls: type, base_dir: Path) -> ControllerSpec:
     dt = node.get("dt").number(positive=True)
-    loops = tuple(_loop(n, plant_cls) for n in _nonempty(node.get("loops")))
+    loops = tuple(_loop(n, plant_cls, base_dir) for n in _nonempty(node.get("loops")))
     _unique([loop.name for loop in loops], node.get("loops"), "loop")
     names = [loop.name for loop in loops]
     mixing: dict[str, dict[str, Value]] = {}
@@ -304,7 +294,7 @@ def _controller(node: Node, plant_cls: type) -> ControllerSpec:
     return ControllerSpec(dt, loops, mixing)
 
 
-def _loop(node: Node, plant_cls: type) -> LoopSpec:
+def _loop(node: Node, plant_cls: type, base_dir: Path) -> LoopSpec:
     name = node.get("name").string()
     if not name.isidentifier():
         raise node.get("name").fail("expected a name of letters, digits and underscores")
@@ -313,7 +303,7 @@ def _loop(node: Node, plant_cls: type) -> LoopSpec:
     limits = node.get("output_limits").interval() if node.has("output_limits") else (
         -math.inf, math.inf)
     if kind == "flc":
-        parameters, fuzzy = read_fuzzy(node)
+        parameters, fuzzy = read_fuzzy(node, base_dir)
         node.done()
         return LoopSpec(name, kind, measure, parameters, 0.0, "error", limits, fuzzy)
     gains = {g: read_value(node.get(g, 0.0)) for g in PID_GAINS}
@@ -411,6 +401,16 @@ def _optimiser(node: Node) -> OptimiserSpec:
         options[key] = child.value
     node.done()
     return OptimiserSpec(name, budget, options)
+
+
+def _reference(node: Node, base_dir: Path, label: str) -> CompareSpec:
+    """``{gains: FILE, spec: FILE (optional), label: text}``."""
+    node.mapping()
+    other = _file(node.get("spec"), base_dir) if node.has("spec") else None
+    reference = CompareSpec(other, _file(node.get("gains"), base_dir),
+                            node.get("label", label).string())
+    node.done()
+    return reference
 
 
 def _file(node: Node, base_dir: Path) -> Path:

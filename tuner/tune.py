@@ -90,31 +90,35 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
                   header: str) -> None:
     """``spec.yaml``, ``gains.yaml``, ``summary.json``, ``report.md`` and ``traces/``."""
     write_text(run_dir / "spec.yaml", yaml.safe_dump(problem.spec.to_dict(), sort_keys=False))
+    if problem.spec.source is not None:
+        write_text(run_dir / "input.yaml", problem.spec.source.read_text())
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
     for o in outcomes:
         o.write_traces(run_dir / "traces", _slug(o.label))
     write_json(run_dir / "summary.json", {
-        **run, "spec": problem.spec.name, "versions": package_versions(),
+        **run, "spec": problem.spec.name,
+        "spec_file": str(problem.spec.source.resolve()) if problem.spec.source else None,
+        "versions": package_versions(),
         "check": check_lines, "controllers": [o.summary() for o in outcomes]})
     write_text(run_dir / "report.md", markdown_report(problem, outcomes, run, check_lines))
 
 
 def reference_outcomes(problem: Problem) -> list[Outcome]:
-    """The spec's baseline and ``compare`` controllers, evaluated on their own specs.
+    """The spec's baseline and ``compare`` controllers, each evaluated on its own spec.
 
-    A compared spec must have the same scenarios, so the report lines them up.
+    A controller from another spec must face the same scenarios, so the report can
+    set it beside this one.
     """
     out = []
-    if problem.spec.baseline is not None:
-        out.append(evaluate_outcome(problem, problem.baseline_values(),
-                                    problem.spec.baseline_label))
     names = [sc.name for sc in problem.spec.scenarios]
-    for i, item in enumerate(problem.spec.compare):
-        other = build(load(item.spec))
+    references = [problem.spec.baseline] if problem.spec.baseline else []
+    references += list(problem.spec.compare)
+    for i, item in enumerate(references):
+        other = problem if item.spec is None else build(load(item.spec))
         if [sc.name for sc in other.spec.scenarios] != names:
-            raise SpecError(f"compare[{i}].spec", "expected the same scenarios, in order: "
-                            + ", ".join(names))
+            raise SpecError(str(item.spec), "expected the same scenarios as the tuned spec, "
+                            "in order: " + ", ".join(names))
         values = {**other.values, **read_gains_file(item.gains, tuple(other.values))}
         out.append(evaluate_outcome(other, values, item.label))
     return out

@@ -64,7 +64,8 @@ class FuzzyLoop:
         The fuzzy system (partitions, inference, defuzzification).
     centres
         Per variable (``e``, ``de``, ``out``): fixed centres ``(n,)``, or None when
-        they are tuned through ``gap`` parameters.
+        they are tuned through ``gap`` parameters (listed in ``gap_counts``) or the
+        partition is explicit (read from a ``.fis`` file).
     symmetric
         Per tuned variable: whether its gaps describe a half partition.
     rules
@@ -72,6 +73,9 @@ class FuzzyLoop:
         ``tuned_rules`` come from parameters instead.
     tuned_rules
         ``(i, j)`` cells whose consequent is a parameter.
+    mirror_rules
+        Odd symmetry: the cell mirrored through the centre of each tuned cell takes
+        the mirrored consequent (``n_out - 1 - k``, or no rule).
     output_limits
         Clamp on the loop's output, output units.
     """
@@ -86,6 +90,7 @@ class FuzzyLoop:
     rules: np.ndarray
     tuned_rules: tuple[tuple[int, int], ...]
     output_limits: tuple[float, float]
+    mirror_rules: bool = False
 
     @property
     def state_size(self) -> int:
@@ -99,7 +104,8 @@ class FuzzyLoop:
             names += [f"{n}.{var}.gap{k + 1}" for k in range(count)]
         for var, partition in zip(VARIABLES, (self.system.first, self.system.second,
                                                self.system.output)):
-            if partition.shape != "triangle" and not (var == "out" and self.system.kind == "sugeno"):
+            sugeno_out = var == "out" and self.system.kind == "sugeno"
+            if partition.shape != "triangle" and not partition.is_explicit and not sugeno_out:
                 names.append(f"{n}.{var}.spread")
         names += [f"{n}.rule.{i}.{j}" for i, j in self.tuned_rules]
         if self.system.kind == "sugeno":
@@ -120,8 +126,8 @@ class FuzzyLoop:
         rows = max(np.size(v) for v in params.values())
         out: dict[str, Any] = {}
         for var in VARIABLES:
-            fixed = self.centres[var]
-            if fixed is None:
+            fixed = self.centres[var]  # None for an explicit (imported) partition
+            if var in self.gap_counts:
                 gaps = np.column_stack([np.broadcast_to(params[f"{n}.{var}.gap{k + 1}"], rows)
                                         for k in range(self.gap_counts[var])])
                 fixed = centres_from_gaps(gaps, self.symmetric[var])
@@ -132,8 +138,13 @@ class FuzzyLoop:
             values = np.column_stack([np.broadcast_to(params[f"{n}.rule.{i}.{j}"], rows)
                                       for i, j in self.tuned_rules])
             table = np.broadcast_to(self.rules, (rows,) + self.rules.shape).copy()
-            table[:, cells[:, 0], cells[:, 1]] = np.clip(
-                np.rint(values), -1, self.system.output.size - 1).astype(int)
+            top = self.system.output.size - 1
+            chosen = np.clip(np.rint(values), -1, top).astype(int)
+            table[:, cells[:, 0], cells[:, 1]] = chosen
+            if self.mirror_rules:
+                n1, n2 = self.rules.shape
+                table[:, n1 - 1 - cells[:, 0], n2 - 1 - cells[:, 1]] = np.where(
+                    chosen >= 0, top - chosen, -1)
         out[f"{n}#rules"] = table
         if self.system.kind == "sugeno":
             out[f"{n}#singletons"] = np.column_stack(
