@@ -692,11 +692,6 @@ def test_spec_error_unknown_shape_and_key() -> None:
 
 
 @pytest.mark.skipif(not hasattr(Partition, "explicit"), reason="no explicit partitions")
-@pytest.mark.xfail(strict=True, reason=(
-    "Partition.triangle_centres compares feet and neighbouring peaks with "
-    "np.array_equal, so the parameters partition_parameters itself derives "
-    "(c_k - (c_k - c_{k-1}) != c_{k-1} in floating point) are not recognised and "
-    "the 201-point grid centroid is used instead of the exact one (error ~1e-4)"))
 def test_explicit_partition_from_partition_parameters_uses_exact_centroid() -> None:
     x = np.random.default_rng(9).uniform(-1, 1, (40, 2))
     rules = generated_rules(7, 7, 7)

@@ -195,7 +195,8 @@ class Partition:
         if not (np.array_equal(self.open_left, ends == 0)
                 and np.array_equal(self.open_right, ends == self.size - 1)
                 and np.all(np.diff(b) > 0) and b[0] >= -1.0 and b[-1] <= 1.0
-                and np.array_equal(a[1:], b[:-1]) and np.array_equal(c[:-1], b[1:])):
+                and np.allclose(a[1:], b[:-1], rtol=0, atol=1e-12)
+                and np.allclose(c[:-1], b[1:], rtol=0, atol=1e-12)):
             return None
         return b
 

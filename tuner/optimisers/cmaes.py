@@ -33,7 +33,8 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         Source of all randomness: pycma draws its normal samples from a
         Generator seeded from ``rng``, never from the global ``numpy.random``.
     x0
-        Initial mean in the unit cube; default the centre.
+        Initial mean in the unit cube; default the centre. When given, it is also
+        evaluated as a member of the first generation.
     callback
         Called after every generation with the best-so-far; True stops.
     popsize
@@ -60,7 +61,10 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
     }
     if popsize is not None:
         options["popsize"] = popsize
-    es = cma.CMAEvolutionStrategy(start_point(x0, dim), sigma0, options)
+    mean = start_point(x0, dim)
+    es = cma.CMAEvolutionStrategy(mean, sigma0, options)
+    if x0 is not None:
+        es.inject([mean], force=True)  # the start itself is one of the first candidates
 
     def stop() -> str:
         return ", ".join(f"pycma {key}={value}" for key, value in es.stop().items())
