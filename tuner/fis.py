@@ -167,7 +167,7 @@ def write_fis(loop: FuzzyLoop, values: dict[str, float], name: str) -> str:
             raise ValueError(f"{text!r} cannot be quoted in a .fis file")
     centres = [np.atleast_2d(derived[f"{n}#centres.{var}"])[0] for var in VARIABLES]
     spreads = [float(values.get(f"{n}.{var}.spread", 0.0)) for var in VARIABLES]
-    rules = np.asarray(derived[f"{n}#rules"]).reshape(
+    rules = np.asarray(derived[f"{n}#table"]).reshape(
         (-1, system.first.size, system.second.size))[0]
     inputs = []
     for k, (partition, gain) in enumerate(((system.first, ge), (system.second, gde))):

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SHAPES", "Partition", "FuzzySystem", "membership", "partition_parameters",
+__all__ = ["SHAPES", "Partition", "RuleGroups", "FuzzySystem", "membership", "partition_parameters",
            "generated_rules"]
 
 SHAPES = ("triangle", "trapezoid", "gaussian")
@@ -102,6 +102,66 @@ def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
     i = np.arange(n_first)[:, None] - (n_first - 1) // 2
     j = np.arange(n_second)[None, :] - (n_second - 1) // 2
     return np.clip(i + j + (n_out - 1) // 2, 0, n_out - 1)
+
+
+@dataclass(frozen=True, eq=False)
+class RuleGroups:
+    """A rule table grouped by consequent, for the max over the rules of each output set.
+
+    Each row's cells are sorted by consequent, cells with no rule last, so one
+    ``np.maximum.reduceat`` over the sorted strengths gives every output set's
+    strength (strengths are >= 0 and a cell with no rule has strength 0, so a group
+    that runs on over them is unchanged).
+
+    Attributes
+    ----------
+    fired
+        ``(R|1, n1 n2)`` True where a cell holds a rule.
+    consequent
+        ``(R|1, n1 n2)`` output set index per cell (0 where no rule).
+    order
+        ``(R|1, n1 n2)`` the cells sorted by consequent.
+    starts
+        Flat start indices of the non-empty groups (row-major over rows and sets).
+    nonempty
+        ``(R|1, n_out)`` True where some rule fires that output set.
+    """
+
+    fired: np.ndarray
+    consequent: np.ndarray
+    order: np.ndarray
+    starts: np.ndarray
+    nonempty: np.ndarray
+
+    @classmethod
+    def of(cls, table: np.ndarray, n_out: int) -> "RuleGroups":
+        """Group a table ``(n1, n2)`` or ``(R, n1, n2)`` of consequents (-1: no rule)."""
+        table = np.asarray(table)
+        flat = table.reshape(-1 if table.ndim == 2 else table.shape[0], table.shape[-2] *
+                             table.shape[-1]) if table.ndim == 3 else table.reshape(1, -1)
+        key = np.where(flat >= 0, flat, n_out)
+        order = np.argsort(key, axis=1, kind="stable")
+        ranked = np.take_along_axis(key, order, axis=1)
+        sets = np.arange(n_out)
+        first = np.stack([np.searchsorted(row, sets) for row in ranked])
+        count = np.stack([np.searchsorted(row, sets, side="right") for row in ranked]) - first
+        nonempty = count > 0
+        offsets = (np.arange(flat.shape[0]) * flat.shape[1])[:, None]
+        return cls(flat >= 0, np.maximum(flat, 0), order, (first + offsets)[nonempty],
+                   nonempty)
+
+    def strength(self, w: np.ndarray) -> np.ndarray:
+        """``(R, n_out)``: each output set's largest firing strength among ``w`` ``(R, n1 n2)``."""
+        rows = w.shape[0]
+        order = np.broadcast_to(self.order, w.shape)
+        ranked = np.take_along_axis(w, order, axis=1)
+        out = np.zeros((rows, self.nonempty.shape[1]))
+        if self.order.shape[0] == 1:
+            starts = self.starts  # one table for every row: group along the cells
+            out[:, self.nonempty[0]] = np.maximum.reduceat(ranked, starts, axis=1)
+        else:
+            out[self.nonempty] = np.maximum.reduceat(ranked.ravel(), self.starts)
+        return out
 
 
 @dataclass(frozen=True)
@@ -261,7 +321,8 @@ class FuzzySystem:
         x_first, x_second
             Normalised inputs ``(R,)`` (clipped to ``[-1, 1]`` here).
         rules
-            Consequent indices ``(n1, n2)`` or ``(R, n1, n2)``; -1 is no rule.
+            Consequent indices ``(n1, n2)`` or ``(R, n1, n2)``, -1 for no rule, or
+            the same grouped once by ``RuleGroups.of`` (faster when reused).
         centres
             Centres of input 1, input 2 and output sets, each ``(n,)`` or ``(R, n)``
             (ignored, and may be None, for an explicit partition).
@@ -275,15 +336,15 @@ class FuzzySystem:
         w = self.firing(self.first.memberships(x1, centres[0], spreads[0]),
                         self.second.memberships(x2, centres[1], spreads[1]))
         rows = w.shape[0]
-        rules = np.broadcast_to(rules, (rows,) + w.shape[1:]).reshape(rows, -1)
-        w = np.where(rules >= 0, w.reshape(rows, -1), 0.0)
+        if not isinstance(rules, RuleGroups):
+            rules = RuleGroups.of(rules, self.output.size)
+        w = np.where(rules.fired, w.reshape(rows, -1), 0.0)
         if self.kind == "sugeno":
             z = np.broadcast_to(singletons, (rows, self.output.size))
-            values = np.take_along_axis(z, np.maximum(rules, 0), axis=1)
+            values = np.take_along_axis(z, np.broadcast_to(rules.consequent, w.shape), axis=1)
             total = w.sum(axis=1)
             return np.where(total > 0, (w * values).sum(axis=1) / np.maximum(total, _TINY), 0.0)
-        one_hot = rules[:, :, None] == np.arange(self.output.size)[None, None, :]
-        strength = np.max(np.where(one_hot, w[:, :, None], 0.0), axis=1)  # (R, n_out)
+        strength = rules.strength(w)  # (R, n_out)
         if self.output.shape == "triangle" and self.defuzzification == "centroid":
             peaks = (self.output.triangle_centres() if self.output.is_explicit
                      else centres[2])

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from tuner.controllers.fuzzy import FuzzySystem
+from tuner.controllers.fuzzy import FuzzySystem, RuleGroups
 from tuner.ops import Ops
 
 __all__ = ["FuzzyLoop", "centres_from_gaps", "MODES", "VARIABLES"]
@@ -119,7 +119,8 @@ class FuzzyLoop:
     def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
         """Derived values computed once per simulation: centres, rule table, singletons.
 
-        Returns entries ``<loop>#centres.<var>``, ``<loop>#rules`` and
+        Returns entries ``<loop>#centres.<var>``, ``<loop>#table`` (consequent
+        indices), ``<loop>#rules`` (the table grouped for inference) and
         ``<loop>#singletons`` to be merged into the parameters given to ``output``.
         """
         n = self.name
@@ -145,7 +146,8 @@ class FuzzyLoop:
                 n1, n2 = self.rules.shape
                 table[:, n1 - 1 - cells[:, 0], n2 - 1 - cells[:, 1]] = np.where(
                     chosen >= 0, top - chosen, -1)
-        out[f"{n}#rules"] = table
+        out[f"{n}#table"] = table
+        out[f"{n}#rules"] = RuleGroups.of(table, self.system.output.size)
         if self.system.kind == "sugeno":
             out[f"{n}#singletons"] = np.column_stack(
                 [np.broadcast_to(params[f"{n}.z.{label}"], rows)
