@@ -35,11 +35,11 @@ controller:
         de: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
       output: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle}
       rules: generated       # the search starts from the diagonal PD-like table
-      tune_rules: {cells: all, symmetric: true}
-      ge: {bounds: [0.05, 10], log: true, initial: 0.28}
-      gde: {bounds: [0.05, 10], log: true, initial: 0.59}
-      gu: {bounds: [-100, 100], initial: -60}
-      gi: {bounds: [-5, 5], initial: 0.41}
+      tune_rules: {cells: all, symmetric: true, step: 0.3}
+      ge: {bounds: [0.05, 10], log: true, initial: 0.19}
+      gde: {bounds: [0.05, 10], log: true, initial: 0.469}
+      gu: {bounds: [-100, 100], initial: -90}
+      gi: {bounds: [-5, 5], initial: 0.53}
     - name: tilt
       type: flc
       mode: pd+i
@@ -53,11 +53,11 @@ controller:
         de: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle, tune: true, symmetric: true}
       output: {sets: [NB, NM, NS, ZE, PS, PM, PB], shape: triangle}
       rules: generated       # the search starts from the diagonal PD-like table
-      tune_rules: {cells: all, symmetric: true}
-      ge: {bounds: [1, 50], log: true, initial: 5.0}
-      gde: {bounds: [0.05, 5], log: true, initial: 0.36}
-      gu: {bounds: [-300, -10], log: true, initial: -87}
-      gi: {bounds: [-50, 50], initial: 7.9}
+      tune_rules: {cells: all, symmetric: true, step: 0.3}
+      ge: {bounds: [0.5, 50], log: true, initial: 4.17}
+      gde: {bounds: [0.02, 5], log: true, initial: 0.2725}
+      gu: {bounds: [-600, -10], log: true, initial: -120}
+      gi: {bounds: [-50, 50], initial: 26.2}
     - name: yaw
       type: flc
       mode: pd
@@ -92,6 +92,8 @@ scenarios:
     specs:
       theta: {overshoot: 10, rise_time: 5, settling_time: 10, steady_state_error: 2}
       x: {scale: 1.0, settling_time: 10, steady_state_error: 2}
+      VL: {saturation_time: 1.0}   # no bang-bang: at the 20 V limit for at most 1 s
+      VR: {saturation_time: 1.0}
   - name: step
     duration: 10
     references:
@@ -99,15 +101,17 @@ scenarios:
     specs:
       x: {overshoot: 10, rise_time: 5, settling_time: 10, steady_state_error: 2}
       theta: {scale: 0.2, settling_time: 10, steady_state_error: 2}
+      VL: {saturation_time: 1.0}
+      VR: {saturation_time: 1.0}
 objective:
-  margin: 0.03    # search with every bound tightened by 3 % so the design keeps slack
+  margin: 0.01    # search with every bound tightened by 1 % so the design keeps slack
   cost:
     - {metric: itae, signal: x, weight: 1.0}
     - {metric: itae, signal: theta, weight: 1.0}
     - {metric: effort, signal: VL, weight: 0.001}
 optimiser:
   name: cmaes
-  budget: 3000
+  budget: 2400
   options: {popsize: 32, sigma0: 0.1}
 baseline:
   spec: nasir2013_flc.yaml

@@ -99,6 +99,8 @@ scenarios:
     specs:
       theta: {overshoot: 10, rise_time: 5, settling_time: 10, steady_state_error: 2}
       x: {scale: 1.0, settling_time: 10, steady_state_error: 2}
+      VL: {saturation_time: 1.0}   # no bang-bang: at the 20 V limit for at most 1 s
+      VR: {saturation_time: 1.0}
   - name: step
     duration: 10
     references:
@@ -106,6 +108,8 @@ scenarios:
     specs:
       x: {overshoot: 10, rise_time: 5, settling_time: 10, steady_state_error: 2}
       theta: {scale: 0.2, settling_time: 10, steady_state_error: 2}
+      VL: {saturation_time: 1.0}
+      VR: {saturation_time: 1.0}
 objective:
   margin: 0.03    # search with every bound tightened by 3 % so the design keeps slack
   cost:

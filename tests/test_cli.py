@@ -196,3 +196,18 @@ def test_interrupted_tune_keeps_its_best_result(tmp_path: Path) -> None:
     assert summary["interrupted"] and summary["message"] == "interrupted"
     assert (out / "gains.yaml").read_text().split("gains:")[1] == \
         (out / "best.yaml").read_text().split("gains:")[1]
+
+
+@pytest.mark.slow
+def test_fuzzy_job_meets_every_constraint_beside_paper_flc_and_tuned_pid(tmp_path: Path) -> None:
+    result = run_cli("tune", str(ROOT / "configs" / "balancing_robot_flc.yaml"), "--out",
+                     str(tmp_path), "--quiet")
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    labels = [c["label"] for c in summary["controllers"]]
+    assert labels == ["paper FLC (Table II)", "tuned PID", "tuned"]
+    paper, pid, tuned = summary["controllers"]
+    assert paper["fell"] and all(c["pass"] for c in tuned["constraints"])
+    assert summary["wall_time_s"] < 180
+    report = (tmp_path / "report.md").read_text()
+    assert "| Specification | Bound | paper FLC (Table II) | tuned PID | tuned |" in report

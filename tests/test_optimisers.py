@@ -165,3 +165,19 @@ def test_registry():
     assert all(describe().values())
     with pytest.raises(KeyError, match="cmaes.*de.*nelder-mead"):
         get_optimiser("simulated-annealing")
+
+
+@pytest.mark.parametrize("name", ["cmaes", "nelder-mead"])
+def test_steps_scale_the_first_moves_per_coordinate(name: str) -> None:
+    seen = []
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        seen.append(z.copy())
+        return ((z - 0.3) ** 2).sum(axis=1)
+
+    start = np.full(3, 0.5)
+    get_optimiser(name)(fun, 3, 40, np.random.default_rng(0), x0=start,
+                        steps=np.array([1.0, 1.0, 0.01]))
+    first = np.vstack(seen)[:8]
+    spread = np.abs(first - start).max(axis=0)
+    assert spread[2] < 0.05 * max(spread[0], spread[1])

@@ -111,10 +111,11 @@ def read_fuzzy(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]
             ("centroid", "bisector", "mom")),
         resolution=node.get("resolution", 201).integer(minimum=3))
     rules = _rules(node.get("rules", "generated"), first, second, out)
-    tuned, mirror = _tuned_rules(node.get("tune_rules", False), rules, first, second, out)
+    tuned, mirror, step = _tuned_rules(node.get("tune_rules", False), rules, first, second,
+                                       out)
     for (i, j), (low, start) in tuned.items():
         parameters[f"rule.{i}.{j}"] = Tunable(low, out.size - 1, start, integer=True,
-                                              value=float(rules[i, j]))
+                                              value=float(rules[i, j]), step=step)
     parameters["ge"] = read_value(node.get("ge"))
     parameters["gde"] = read_value(node.get("gde"))
     parameters["gu"] = read_value(node.get("gu"))
@@ -146,10 +147,11 @@ def _imported(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]:
     rules = fis.rules
     first, second, out = system.first, system.second, system.output
     parameters: dict[str, Value] = {}
-    tuned, mirror = _tuned_rules(node.get("tune_rules", False), rules, first, second, out)
+    tuned, mirror, step = _tuned_rules(node.get("tune_rules", False), rules, first, second,
+                                       out)
     for (i, j), (low, start) in tuned.items():
         parameters[f"rule.{i}.{j}"] = Tunable(low, out.size - 1, start, integer=True,
-                                              value=float(rules[i, j]))
+                                              value=float(rules[i, j]), step=step)
     if system.kind == "sugeno":
         for label, value in zip(out.labels, fis.singletons):
             parameters[f"z.{label}"] = float(value)
@@ -198,8 +200,9 @@ def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,
 
 
 def _tuned_rules(node: Node, rules: np.ndarray, first: Partition, second: Partition,
-                 out: Partition) -> tuple[dict[tuple[int, int], tuple[int, float]], bool]:
-    """Tuned cells -> (lowest index, search start), and whether the table is mirrored.
+                 out: Partition
+                 ) -> tuple[dict[tuple[int, int], tuple[int, float]], bool, float]:
+    """Tuned cells -> (lowest index, search start); whether mirrored; the search step.
 
     ``tune_rules: true`` tunes the cells that have a rule, starting from the table;
     ``{cells: all | existing, start: table | generated, symmetric: bool}`` chooses
@@ -207,16 +210,19 @@ def _tuned_rules(node: Node, rules: np.ndarray, first: Partition, second: Partit
     starts, and odd symmetry: only the first half of the cells are parameters, the
     cell mirrored through the centre takes the mirrored set
     (``rule[n1-1-i, n2-1-j] = n_out-1-rule[i, j]``) and the centre cell is the
-    middle set.
+    middle set. ``step`` (default 1) scales the optimiser's first steps on the
+    rule parameters relative to the others.
     """
+    step = 1.0
     if not node.is_mapping():
         if not node.boolean():
-            return {}, False
+            return {}, False, step
         cells, start, mirror = "existing", "table", False
     else:
         cells = node.get("cells", "existing").string(("existing", "all"))
         start = node.get("start", "table").string(("table", "generated"))
         mirror = node.get("symmetric", False).boolean()
+        step = node.get("step", 1.0).number(positive=True)
         node.done()
         if mirror and not (first.size % 2 and second.size % 2 and out.size % 2):
             raise node.get("symmetric").fail("symmetric rules need odd numbers of sets")
@@ -226,7 +232,7 @@ def _tuned_rules(node: Node, rules: np.ndarray, first: Partition, second: Partit
         half = (first.size * second.size) // 2
         chosen = [(i, j) for i, j in chosen if i * second.size + j < half]
     low = 0 if cells == "existing" else -1
-    return {(int(i), int(j)): (low, float(origin[i, j])) for i, j in chosen}, mirror
+    return {(int(i), int(j)): (low, float(origin[i, j])) for i, j in chosen}, mirror, step
 
 
 def _rules(node: Node, first: Partition, second: Partition, out: Partition) -> np.ndarray:

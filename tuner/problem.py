@@ -185,7 +185,7 @@ def build(spec: Spec) -> Problem:
     values = {}
     for name, v in declared.items():
         if isinstance(v, Tunable):
-            p = Parameter(name, v.low, v.high, v.log, v.initial, v.integer)
+            p = Parameter(name, v.low, v.high, v.log, v.initial, v.integer, v.step)
             parameters.append(p)
             start = p.decode(np.array(0.5)) if v.initial is None else v.initial
             values[name] = float(start if v.value is None else v.value)

@@ -108,7 +108,7 @@ def _scenario_tables(problem: Problem, sc: Any, outcomes: list[Outcome]) -> list
 
 def _gains_table(problem: Problem, outcomes: list[Outcome]) -> list[str]:
     ranges = {}
-    for o in reversed(outcomes):
+    for o in outcomes:  # the last (tuned) controller's search ranges win
         ranges.update({p.name: p for p in o.problem.space.parameters})
     names = list(dict.fromkeys(n for o in outcomes for n in o.values))
     out = ["## Parameters", "", "| Parameter | Search range | "

@@ -20,6 +20,8 @@ class Parameter:
 
     An ``integer`` parameter (a rule consequent) maps the cube onto
     ``[low - 1/2, high + 1/2]`` and rounds, so every integer gets an equal share.
+    ``step`` scales the optimiser's first steps along this coordinate (1: as the
+    others), so a search can start by nudging, not scrambling, a rule table.
     """
 
     name: str
@@ -28,6 +30,7 @@ class Parameter:
     log: bool = False
     initial: float | None = None
     integer: bool = False
+    step: float = 1.0
 
     def _ends(self) -> tuple[float, float]:
         if self.log:
@@ -75,6 +78,10 @@ class Space:
     def encode(self, values: dict[str, float]) -> np.ndarray:
         """Named values to one unit vector ``(dim,)``."""
         return np.array([float(p.encode(values[p.name])) for p in self.parameters])
+
+    def steps(self) -> np.ndarray:
+        """``(dim,)`` relative initial step of each parameter."""
+        return np.array([p.step for p in self.parameters])
 
     def start(self) -> np.ndarray:
         """The unit vector of the initial values (the middle where none is given)."""

@@ -72,7 +72,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
     x0 = problem.space.start()
     try:
         result = minimize(problem.loss, problem.space.dim, budget, rng, x0=x0, callback=callback,
-                          **options)
+                          steps=problem.space.steps(), **options)
     except TypeError as exc:
         raise SpecError("optimiser.options", str(exc)) from None
     except KeyboardInterrupt:

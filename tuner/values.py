@@ -19,6 +19,7 @@ class Tunable:
     ``integer`` rounds. ``value`` is the spec's own value, used when the parameter
     is not searched (a baseline, ``evaluate`` without it in the gains file), when
     it differs from where the search starts (None: ``initial``, else the middle).
+    ``step`` scales the optimiser's first steps along it (see ``tuner.space``).
     """
 
     low: float
@@ -27,13 +28,14 @@ class Tunable:
     log: bool = False
     integer: bool = False
     value: float | None = None
+    step: float = 1.0
 
 
 Value = float | Tunable
 
 
 def read_value(node: Node) -> Value:
-    """A number (fixed) or ``{bounds: [lo, hi], initial: v, log: bool}`` (tunable)."""
+    """A number (fixed) or ``{bounds: [lo, hi], initial: v, log: bool, step: s}`` (tunable)."""
     if not node.is_mapping():
         return node.number()
     low, high = node.get("bounds").interval()
@@ -42,10 +44,11 @@ def read_value(node: Node) -> Value:
     log = node.get("log", False).boolean()
     if log and not (low > 0 or high < 0):
         raise node.get("bounds").fail("a log scale needs bounds of one sign, not spanning 0")
+    step = node.get("step", 1.0).number(positive=True)
     initial = None
     if node.has("initial"):
         initial = node.get("initial").number()
         if not low <= initial <= high:
             raise node.get("initial").fail(f"outside the bounds [{low:g}, {high:g}]")
     node.done()
-    return Tunable(low, high, initial, log)
+    return Tunable(low, high, initial, log, step=step)

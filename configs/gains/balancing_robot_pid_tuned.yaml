@@ -2,12 +2,12 @@
 # Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;
 # mix.<input>.<loop> is the weight of a loop's output in a plant input.
 gains:
-  position.kp: -15.116820195502065
-  position.ki: 0.4062690480070872
-  position.kd: -40.81620356895141
-  tilt.kp: -415.59375783240387
-  tilt.ki: 50.72859626675407
-  tilt.kd: -29.259924204541534
+  position.kp: -17.08903582325327
+  position.ki: 0.5315501871951938
+  position.kd: -42.20494909881719
+  tilt.kp: -499.55158158081207
+  tilt.ki: 26.175284844785466
+  tilt.kd: -32.675234498980274
   mix.VL.position: 1.0
   mix.VL.tilt: 1.0
   mix.VR.position: 1.0

@@ -407,14 +407,13 @@ def _triangle_centroid(strength: np.ndarray, centres: np.ndarray, implication: s
                     - (b * cross**3 / 3 + a * (1 / 6 - cross**2 / 2 + cross**3 / 3)))
     else:
         m = np.minimum(np.minimum(a, b), 0.5)  # min(f, g) = min(m, t, 1 - t)
-        s = 1 - a
-        area_t = a * s + a**2 / 2 + b**2 / 2 + b * (1 - b) - (m - m**2)
-        moment_t = (a * s**2 / 2 + 1 / 6 - (s**2 / 2 - s**3 / 3)
-                    + b**3 / 3 + b * (1 - b**2) / 2 - 0.5 * (m - m**2))
-    p = np.broadcast_to(centres[:, :-1], area_t.shape)
-    gap = np.broadcast_to(np.diff(centres, axis=-1), area_t.shape)
+        q = m - m * m  # its area (and twice its moment: it is symmetric about 1/2)
+        s3, b3 = (1 - a) ** 3, b**3
+        area_t = a + b - 0.5 * (a * a + b * b) - q
+        moment_t = (1 - s3 - b3) / 6 + 0.5 * (b - q)
+    gap = np.diff(centres, axis=-1)
     area = (gap * area_t).sum(axis=1)
-    moment = (gap * (p * area_t + gap * moment_t)).sum(axis=1)
+    moment = (gap * (centres[:, :-1] * area_t + gap * moment_t)).sum(axis=1)
     first, last = centres[:, 0], centres[:, -1]
     left, right = strength[:, 0] * (first + 1.0), strength[:, -1] * (1.0 - last)
     area = area + left + right

@@ -154,28 +154,46 @@ class FuzzyLoop:
                  for label in self.system.output.labels])
         return out
 
+    def scale(self, params: dict[str, Any], e: Any, de: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The fuzzy system's inputs ``ge e`` and ``gde de`` (not clipped), ``(R,)`` each."""
+        shape = np.shape(e)
+        return (np.atleast_1d(np.broadcast_to(params[f"{self.name}.ge"] * e, shape)),
+                np.atleast_1d(np.broadcast_to(params[f"{self.name}.gde"] * de, shape)))
+
+    def scaled_inputs(self, params: dict[str, Any], state: list[Any], y: Any, r: Any
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """``scale`` of this sample's error and error rate ``(e_k - e_{k-1}) / dt``."""
+        e = r - y
+        return self.scale(params, e, (e - state[-1]) / self.dt)
+
     def evaluate(self, params: dict[str, Any], e: np.ndarray, de: np.ndarray) -> np.ndarray:
         """The fuzzy system's crisp output ``f`` in ``[-1, 1]`` for errors and rates ``(R,)``.
 
         ``params`` must hold the entries of ``prepare``.
         """
+        return self.system.infer(*self.scale(params, e, de), *self.inference_arguments(params))
+
+    def inference_arguments(self, params: dict[str, Any]) -> tuple[Any, tuple, tuple, Any]:
+        """Rules, centres, spreads and singletons for ``FuzzySystem.infer``, from ``prepare``."""
         n = self.name
-        x1 = np.broadcast_to(params[f"{n}.ge"] * e, np.shape(e))
-        x2 = np.broadcast_to(params[f"{n}.gde"] * de, np.shape(e))
         centres = tuple(params[f"{n}#centres.{var}"] for var in VARIABLES)
         spreads = tuple(params.get(f"{n}.{var}.spread", 0.0) for var in VARIABLES)
-        return self.system.infer(np.atleast_1d(x1), np.atleast_1d(x2), params[f"{n}#rules"],
-                                 centres, spreads, params.get(f"{n}#singletons"))
+        return params[f"{n}#rules"], centres, spreads, params.get(f"{n}#singletons")
 
     def output(self, params: dict[str, Any], state: list[Any], y: Any, r: Any,
-               ops: Ops) -> tuple[Any, Any, list[Any]]:
-        """The loop's output, its unclamped value, and the partial next state."""
+               ops: Ops, f: np.ndarray | None = None) -> tuple[Any, Any, list[Any]]:
+        """The loop's output, its unclamped value, and the partial next state.
+
+        ``f`` is the fuzzy system's output when the caller has already evaluated it
+        (several loops with one system, in one batch); else it is evaluated here.
+        """
         if ops.name != "numpy":
             raise NotImplementedError("fuzzy loops run on the NumPy backend only")
         n = self.name
+        if f is None:
+            x1, x2 = self.scaled_inputs(params, state, y, r)
+            f = self.system.infer(x1, x2, *self.inference_arguments(params))
         e = r - y
-        previous = state[-1]
-        f = self.evaluate(params, e, (e - previous) / self.dt)
         push = params[f"{n}.gu"] * f
         if self.mode == "pd":
             raw = push

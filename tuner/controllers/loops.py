@@ -12,6 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from tuner.controllers.fuzzy import RuleGroups
 from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
 from tuner.ops import Ops
@@ -22,6 +25,26 @@ __all__ = ["LoopController", "mixing_name"]
 def mixing_name(actuator: str, loop: str) -> str:
     """Parameter name of the weight of ``loop`` in input ``actuator``."""
     return f"mix.{actuator}.{loop}"
+
+
+def _stack_bank(loops: list[FuzzyLoop], params: dict[str, Any], rows: int) -> tuple:
+    """One set of inference arguments for several loops: their rows one after another."""
+    def stack(values: list[Any], width: int | None) -> np.ndarray:
+        shape = (rows,) if width is None else (rows, width)
+        return np.concatenate([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in values])
+
+    arguments = [loop.inference_arguments(params) for loop in loops]
+    system = loops[0].system
+    tables = [np.broadcast_to(params[f"{loop.name}#table"], (rows,) + loop.rules.shape)
+              for loop in loops]
+    rules = RuleGroups.of(np.concatenate(tables), system.output.size)
+    sizes = (system.first.size, system.second.size, system.output.size)
+    centres = tuple(None if arguments[0][1][v] is None else
+                    stack([a[1][v] for a in arguments], sizes[v]) for v in range(3))
+    spreads = tuple(stack([a[2][v] for a in arguments], None) for v in range(3))
+    singletons = None if arguments[0][3] is None else stack([a[3] for a in arguments],
+                                                             sizes[2])
+    return rules, centres, spreads, singletons
 
 
 def _direction(value: Any, low: float, high: float, ops: Ops) -> Any:
@@ -61,11 +84,27 @@ class LoopController:
         gains = tuple(n for loop in self.loops for n in loop.parameter_names)
         return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
 
+    @property
+    def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
+        """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch)."""
+        banks: dict[Any, list[int]] = {}
+        for j, loop in enumerate(self.loops):
+            if isinstance(loop, FuzzyLoop):
+                banks.setdefault(loop.system, []).append(j)
+        return tuple(tuple(b) for b in banks.values() if len(b) > 1)
+
     def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
-        """The parameters plus what the loops derive from them once per simulation."""
+        """The parameters plus what the loops derive from them once per simulation.
+
+        Loops of one fuzzy bank also get their inference arguments stacked, one
+        block of rows per loop, under ``#bank<b>``.
+        """
         out = dict(params)
         for loop in self.loops:
             out.update(loop.prepare(params))
+        rows = max(np.size(v) for v in params.values())
+        for b, bank in enumerate(self.fuzzy_banks):
+            out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)
         return out
 
     def initial_state(self, y: Any, r: Any, ops: Ops) -> Any:
@@ -89,12 +128,19 @@ class LoopController:
             Measurements and references, one column per loop (signal units).
         """
         ys, rs, flat = ops.unpack(y), ops.unpack(r), ops.unpack(state)
+        starts = np.cumsum([0] + [loop.state_size for loop in self.loops])
+        states = [flat[a:b] for a, b in zip(starts[:-1], starts[1:])]
+        fuzzy = {}
+        for b, bank in enumerate(self.fuzzy_banks):
+            inputs = [self.loops[j].scaled_inputs(params, states[j], ys[j], rs[j]) for j in bank]
+            f = self.loops[bank[0]].system.infer(
+                np.concatenate([x1 for x1, _ in inputs]),
+                np.concatenate([x2 for _, x2 in inputs]), *params[f"#bank{b}"])
+            fuzzy.update(zip(bank, np.split(f, len(bank))))
         outputs, raws, partials = [], [], []
-        offset = 0
-        for loop, yj, rj in zip(self.loops, ys, rs):
-            u, raw, partial = loop.output(params, flat[offset:offset + loop.state_size],
-                                          yj, rj, ops)
-            offset += loop.state_size
+        for j, (loop, yj, rj) in enumerate(zip(self.loops, ys, rs)):
+            extra = {"f": fuzzy[j]} if j in fuzzy else {}
+            u, raw, partial = loop.output(params, states[j], yj, rj, ops, **extra)
             outputs.append(u)
             raws.append(raw)
             partials.append(partial)

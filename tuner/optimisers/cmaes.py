@@ -13,7 +13,8 @@ __all__ = ["minimize"]
 
 def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
              x0: np.ndarray | None = None, callback: Callback | None = None, *,
-             popsize: int | None = None, sigma0: float = 0.3) -> OptimizeResult:
+             steps: np.ndarray | None = None, popsize: int | None = None,
+             sigma0: float = 0.3) -> OptimizeResult:
     """Minimise ``fun`` over ``[0, 1]^dim`` with CMA-ES.
 
     Each generation is evaluated in one call ``fun(Z)``. The run ends when
@@ -37,6 +38,9 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         evaluated as a member of the first generation.
     callback
         Called after every generation with the best-so-far; True stops.
+    steps
+        ``(dim,)`` relative initial step per coordinate (pycma's ``CMA_stds``):
+        the first samples spread ``sigma0 * steps[i]`` along coordinate i.
     popsize
         Generation size; default pycma's ``4 + floor(3 ln dim)``.
     sigma0
@@ -61,6 +65,8 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
     }
     if popsize is not None:
         options["popsize"] = popsize
+    if steps is not None:
+        options["CMA_stds"] = np.asarray(steps, dtype=float)
     mean = start_point(x0, dim)
     es = cma.CMAEvolutionStrategy(mean, sigma0, options)
     if x0 is not None:

@@ -14,7 +14,7 @@ __all__ = ["minimize"]
 
 def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
              x0: np.ndarray | None = None, callback: Callback | None = None, *,
-             popsize: int | None = None, mutation: float | tuple[float, float] = (0.5, 1.0),
+             steps: np.ndarray | None = None, popsize: int | None = None, mutation: float | tuple[float, float] = (0.5, 1.0),
              recombination: float = 0.7) -> OptimizeResult:
     """Minimise ``fun`` over ``[0, 1]^dim`` with scipy's differential evolution.
 
@@ -40,6 +40,9 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         population; default the centre.
     callback
         Called after every generation with the best-so-far; True stops.
+    steps
+        Accepted for a uniform call and unused: DE's first population covers the
+        whole cube (Latin hypercube) whatever the start's neighbourhood.
     popsize
         Total population size (not scipy's per-dimension multiplier); default
         ``max(15, 5 * dim)``; at least 5.

@@ -13,7 +13,8 @@ __all__ = ["minimize"]
 
 def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
              x0: np.ndarray | None = None, callback: Callback | None = None, *,
-             initial_simplex_scale: float = 0.25, xatol: float = 1e-4,
+             steps: np.ndarray | None = None, initial_simplex_scale: float = 0.25,
+             xatol: float = 1e-4,
              fatol: float = 1e-4) -> OptimizeResult:
     """Minimise ``fun`` over ``[0, 1]^dim`` with scipy's bounded Nelder--Mead.
 
@@ -37,6 +38,9 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         First simplex vertex in the unit cube; default the centre.
     callback
         Called after every iteration with the best-so-far; True stops.
+    steps
+        ``(dim,)`` relative initial step per coordinate: vertex i moves
+        ``initial_simplex_scale * steps[i]`` (default all 1).
     initial_simplex_scale
         Edge length of the initial simplex, in ``(0, 0.5]``: vertex i moves
         ``x0`` along axis i towards the farther face of the cube.
@@ -53,8 +57,8 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
             f"initial_simplex_scale must be in (0, 0.5], got {initial_simplex_scale}")
     tracker = BestTracker(fun, dim, budget, callback)
     start = start_point(x0, dim)
-    steps = np.where(start <= 0.5, initial_simplex_scale, -initial_simplex_scale)
-    simplex = np.vstack([start, start + np.diag(steps)])
+    edge = initial_simplex_scale * (np.ones(dim) if steps is None else np.asarray(steps))
+    simplex = np.vstack([start, start + np.diag(np.where(start <= 0.5, edge, -edge))])
 
     def solve() -> tuple[bool, str]:
         res = scipy_minimize(
