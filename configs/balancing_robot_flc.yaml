@@ -113,6 +113,9 @@ optimiser:
   name: cmaes
   budget: 2400
   options: {popsize: 32, sigma0: 0.1}
+  stages:           # gains and sets first, then everything, rules included
+    - {share: 0.6, parameters: ["*.ge", "*.gde", "*.gu", "*.gi", "*.gap*"]}
+    - {share: 0.4}
 baseline:
   spec: nasir2013_flc.yaml
   gains: gains/nasir2013_flc_baseline.yaml

@@ -211,3 +211,37 @@ def test_fuzzy_job_meets_every_constraint_beside_paper_flc_and_tuned_pid(tmp_pat
     assert summary["wall_time_s"] < 180
     report = (tmp_path / "report.md").read_text()
     assert "| Specification | Bound | paper FLC (Table II) | tuned PID | tuned |" in report
+
+
+def test_staged_search_keeps_what_earlier_stages_found(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path, optimiser={
+        "name": "cmaes", "budget": 64, "options": {"popsize": 8},
+        "stages": [{"share": 0.5, "parameters": ["tilt.*"]}, {"share": 0.5}]})
+    out = tmp_path / "run"
+    main(["tune", str(spec), "--out", str(out), "--skip-check", "--quiet"])
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [h["stage"] for h in history] == [0] * 4 + [1] * 4
+    assert history[-1]["simulations"] == 64
+    losses = [h["best_loss"] for h in history]
+    assert all(b <= a for a, b in zip(losses, losses[1:]))
+
+
+def test_a_stage_searches_only_its_parameters(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path, optimiser={
+        "name": "cmaes", "budget": 32, "options": {"popsize": 8},
+        "stages": [{"share": 1.0, "parameters": ["tilt.*"]}]})
+    out = tmp_path / "run"
+    main(["tune", str(spec), "--out", str(out), "--skip-check", "--quiet"])
+    gains = yaml.safe_load((out / "gains.yaml").read_text())["gains"]
+    # position gains stay at the middle of their ranges ([-50, 10], [-5, 5], [-50, 10])
+    assert [gains[f"position.{g}"] for g in ("kp", "ki", "kd")] == pytest.approx(
+        [-20.0, 0.0, -20.0], abs=1e-12)
+    assert gains["tilt.kp"] != pytest.approx(-275.0)
+
+
+def test_stage_patterns_that_match_nothing_are_a_path_error(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path, optimiser={
+        "name": "cmaes", "budget": 16, "stages": [{"share": 1.0, "parameters": ["yaw.*"]}]})
+    result = run_cli("tune", str(spec), "--skip-check", "--out", str(tmp_path / "r"))
+    assert result.returncode == 2
+    assert result.stderr.startswith("error: optimiser.stages[0].parameters: matches no")

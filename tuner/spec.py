@@ -26,7 +26,7 @@ from tuner.values import Tunable, Value, read_value
 
 __all__ = [
     "Tunable", "LoopSpec", "ControllerSpec", "PlantSpec", "ChannelSpec", "ScenarioSpec",
-    "CostTerm", "OptimiserSpec", "CompareSpec", "Spec", "load", "load_text", "read_gains_file",
+    "CostTerm", "StageSpec", "OptimiserSpec", "CompareSpec", "Spec", "load", "load_text", "read_gains_file",
 ]
 
 LOOP_TYPES = {
@@ -119,12 +119,26 @@ class CostTerm:
 
 
 @dataclass(frozen=True)
+class StageSpec:
+    """One stage of a staged search: a share of the budget, over some parameters.
+
+    ``parameters`` are shell-style patterns (``tilt.*``, ``*.rule.*``) of the
+    parameters searched in this stage (None: all); the others stay at the best
+    values found so far.
+    """
+
+    share: float
+    parameters: tuple[str, ...] | None
+
+
+@dataclass(frozen=True)
 class OptimiserSpec:
-    """Optimiser name, budget in simulations (candidates), and its options."""
+    """Optimiser name, budget in simulations (candidates), options, and stages."""
 
     name: str
     budget: int
     options: dict[str, Any]
+    stages: tuple[StageSpec, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -399,8 +413,17 @@ def _optimiser(node: Node) -> OptimiserSpec:
         if not isinstance(child.value, (bool, str, int)):
             child.number()
         options[key] = child.value
+    stages = []
+    for item in node.get("stages", []).elements():
+        share = item.get("share").number(positive=True)
+        patterns = tuple(item.get("parameters").string_list()) if item.has("parameters") \
+            else None
+        item.done()
+        stages.append(StageSpec(share, patterns))
+    if stages and abs(sum(s.share for s in stages) - 1.0) > 1e-9:
+        raise node.get("stages").fail("the stages' shares must add up to 1")
     node.done()
-    return OptimiserSpec(name, budget, options)
+    return OptimiserSpec(name, budget, options, tuple(stages))
 
 
 def _reference(node: Node, base_dir: Path, label: str) -> CompareSpec:

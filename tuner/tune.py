@@ -8,6 +8,7 @@ the records are then written for that best-so-far.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +25,8 @@ from tuner.problem import Problem, build
 from tuner.records import (append_history, package_versions, write_gains, write_json,
                            write_text)
 from tuner.report import markdown_report
-from tuner.spec import load, read_gains_file
+from tuner.space import Space
+from tuner.spec import StageSpec, load, read_gains_file
 
 __all__ = ["TuneResult", "tune", "write_records", "reference_outcomes", "SIGN_CONVENTION"]
 
@@ -44,45 +46,78 @@ class TuneResult:
 
 def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str,
          options: dict[str, Any], quiet: bool) -> TuneResult:
-    """Search the problem's space, journaling each generation into ``run_dir``."""
+    """Search the problem's space, journaling each generation into ``run_dir``.
+
+    With ``optimiser.stages`` in the spec the budget is split into stages, each
+    searching some parameters from the best values found so far (the start of
+    each stage is evaluated, so a later stage never loses what an earlier found).
+    """
     if problem.space.dim == 0:
         raise SpecError("controller", "nothing to tune: no parameter has bounds")
     minimize = get_optimiser(optimiser)
     rng = np.random.default_rng(seed)
     history = run_dir / "history.jsonl"
     start = time.perf_counter()
-    state: dict[str, Any] = {"result": None}
-
-    def callback(result: OptimizeResult) -> None:
-        best = {**problem.values, **{k: float(v[0]) for k, v in
-                                     problem.space.decode(result.x[None, :]).items()}}
-        state["result"] = result
-        feasible = bool(result.fun < INFEASIBLE)
-        append_history(history, {"generation": result.nit, "simulations": result.nfev,
-                                 "best_loss": result.fun, "best_feasible": feasible,
-                                 "wall_time_s": time.perf_counter() - start})
-        write_gains(run_dir / "best.yaml", best,
-                    f"best so far after {result.nfev} simulations (loss {result.fun:.6g})\n"
-                    + SIGN_CONVENTION)
-        if not quiet:
-            print(f"  gen {result.nit:4d}  sims {result.nfev:6d}  best loss {result.fun:.6g}"
-                  f"  {'feasible' if feasible else 'infeasible'}", flush=True)
-
+    current = {**problem.values, **_decoded(problem.space, problem.space.start())}
+    stages = problem.spec.optimiser.stages or (StageSpec(1.0, None),)
+    done = {"nfev": 0, "nit": 0}
+    result = None
     interrupted = False
-    x0 = problem.space.start()
-    try:
-        result = minimize(problem.loss, problem.space.dim, budget, rng, x0=x0, callback=callback,
-                          steps=problem.space.steps(), **options)
-    except TypeError as exc:
-        raise SpecError("optimiser.options", str(exc)) from None
-    except KeyboardInterrupt:
-        interrupted = True
-        if state["result"] is None:
-            raise
-        result = dataclasses.replace(state["result"], message="interrupted")
-    best = {**problem.values, **{k: float(v[0]) for k, v in
-                                 problem.space.decode(result.x[None, :]).items()}}
-    return TuneResult(best, result, time.perf_counter() - start, interrupted)
+    for index, stage in enumerate(stages):
+        sub = _stage_space(problem.space, stage, current, index)
+        stage_problem = dataclasses.replace(
+            problem, space=sub, values={k: v for k, v in current.items() if k not in sub.names})
+        share = budget - done["nfev"] if index == len(stages) - 1 else round(stage.share * budget)
+        latest: dict[str, Any] = {"result": None}
+
+        def callback(r: OptimizeResult, sub: Space = sub, latest: dict = latest,
+                     index: int = index) -> None:
+            latest["result"] = r
+            best = {**current, **_decoded(sub, r.x)}
+            feasible = bool(r.fun < INFEASIBLE)
+            append_history(history, {"generation": done["nit"] + r.nit, "stage": index,
+                                     "simulations": done["nfev"] + r.nfev,
+                                     "best_loss": r.fun, "best_feasible": feasible,
+                                     "wall_time_s": time.perf_counter() - start})
+            write_gains(run_dir / "best.yaml", best,
+                        f"best so far after {done['nfev'] + r.nfev} simulations "
+                        f"(loss {r.fun:.6g})\n" + SIGN_CONVENTION)
+            if not quiet:
+                print(f"  gen {done['nit'] + r.nit:4d}  sims {done['nfev'] + r.nfev:6d}  "
+                      f"best loss {r.fun:.6g}  {'feasible' if feasible else 'infeasible'}",
+                      flush=True)
+
+        try:
+            result = minimize(stage_problem.loss, sub.dim, max(share, 1), rng, x0=sub.start(),
+                              callback=callback, steps=sub.steps(), **options)
+        except TypeError as exc:
+            raise SpecError("optimiser.options", str(exc)) from None
+        except KeyboardInterrupt:
+            interrupted = True
+            if latest["result"] is None and result is None:
+                raise
+            result = dataclasses.replace(latest["result"] or result, message="interrupted")
+        current.update(_decoded(sub, result.x))
+        done["nfev"] += result.nfev
+        done["nit"] += result.nit
+        if interrupted:
+            break
+    result = dataclasses.replace(result, nfev=done["nfev"], nit=done["nit"])
+    return TuneResult(current, result, time.perf_counter() - start, interrupted)
+
+
+def _decoded(space: Space, z: np.ndarray) -> dict[str, float]:
+    return {k: float(v[0]) for k, v in space.decode(np.asarray(z)[None, :]).items()}
+
+
+def _stage_space(space: Space, stage: StageSpec, current: dict[str, float], index: int) -> Space:
+    """The stage's parameters, each starting from its current best value."""
+    chosen = [p for p in space.parameters if stage.parameters is None
+              or any(fnmatch.fnmatchcase(p.name, pattern) for pattern in stage.parameters)]
+    if not chosen:
+        raise SpecError(f"optimiser.stages[{index}].parameters",
+                        "matches no tunable parameter")
+    return Space(tuple(dataclasses.replace(p, initial=current[p.name]) for p in chosen))
 
 
 def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
