@@ -61,11 +61,11 @@ AGREE = 1e-3  # |final state, tuner - solve_ivp| must be below this
 RTOL, ATOL = 1e-6, 1e-9
 
 
-def make_problem(duration: float) -> Problem:
-    """The config with 1 ms steps and only the recover scenario, of ``duration`` s."""
+def make_problem(duration: float, dt: float = DT) -> Problem:
+    """The config with ``dt`` steps (s) and only the recover scenario, of ``duration`` s."""
     document = yaml.safe_load(CONFIG.read_text())
-    document["simulation"]["dt"] = DT
-    document["controller"]["dt"] = DT
+    document["simulation"]["dt"] = dt
+    document["controller"]["dt"] = dt
     document["scenarios"] = [dict(sc, duration=duration) for sc in document["scenarios"]
                              if sc["name"] == SCENARIO]
     return build(load_text(yaml.safe_dump(document, sort_keys=False), source=CONFIG))
@@ -238,14 +238,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
                         help="1 s simulations instead of 10 s (smoke run)")
+    parser.add_argument("--dt", type=float, default=DT,
+                        help="integration step and controller sample time, s (default 0.001; "
+                             "the shipped config uses 0.01)")
     args = parser.parse_args(argv)
     duration = 1.0 if args.quick else 10.0
-    problem = make_problem(duration)
+    problem = make_problem(duration, args.dt)
+    ms = f"{args.dt * 1e3:g} ms"
     steps = problem.schedule.t.size - 1
 
     print_environment()
     print(f"work: {CONFIG.relative_to(ROOT)}, scenario {SCENARIO!r}, {duration:g} s, "
-          f"integration step {DT * 1e3:g} ms, controller sample time {DT * 1e3:g} ms "
+          f"integration step {ms}, controller sample time {ms} "
           f"({steps} samples); gains {GAINS}")
     print()
 
@@ -257,13 +261,13 @@ def main(argv: list[str] | None = None) -> int:
         seconds, trace = best_time(lambda: problem.simulate(values), repeats)
         failed = int(np.isfinite(trace.failed_at).sum())
         note = f"best of {repeats}" + (f"; {failed} of {k} rows fell" if failed else "")
-        rows.append(("tuner (RK4 1 ms, batched)", k, seconds / k, note))
+        rows.append((f"tuner (RK4 {ms}, batched)", k, seconds / k, note))
         print(f"  tuner K={k}: {seconds:.3f} s per call", flush=True)
         if k == 1:
             tuner_final = trace.x[0, -1]
 
     seconds, ivp_final = best_time(lambda: run_solve_ivp(problem), 1)
-    rows.append(("scipy solve_ivp RK45 (a)", 1, seconds, "tuner controller step every 1 ms"))
+    rows.append(("scipy solve_ivp RK45 (a)", 1, seconds, f"tuner controller step every {ms}"))
     print(f"  solve_ivp: {seconds:.3f} s", flush=True)
 
     control_final = None
