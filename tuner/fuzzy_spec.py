@@ -29,43 +29,22 @@ them about 0). A Sugeno output lists ``singletons`` (values or ranges) per set.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from tuner.controllers.fuzzy import SHAPES, FuzzySystem, Partition, generated_rules
-from tuner.controllers.fuzzy_loop import MODES
+from tuner.controllers.fuzzy_loop import MODES, FuzzyStructure
 from tuner.fis import read_fis
 from tuner.reader import Node
 from tuner.values import Tunable, Value, read_value
 
-__all__ = ["FuzzySpec", "read_fuzzy"]
+__all__ = ["read_fuzzy"]
 
 _NO_RULE = (None, "-", "", ".")
 
 
-@dataclass(frozen=True)
-class FuzzySpec:
-    """The structure of a fuzzy loop (what is not a parameter).
-
-    ``centres`` holds fixed centres per variable (``e``, ``de``, ``out``), or None
-    where they are tuned through gaps; ``rules[i, j]`` is the consequent index for
-    set i of e and set j of de (-1: no rule); ``tuned_rules`` lists the cells whose
-    consequent is a parameter.
-    """
-
-    mode: str
-    system: FuzzySystem
-    centres: dict[str, np.ndarray | None]
-    symmetric: dict[str, bool]
-    gap_counts: dict[str, int]
-    rules: np.ndarray
-    tuned_rules: tuple[tuple[int, int], ...]
-    mirror_rules: bool = False
-
-
-def read_fuzzy(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]:
+def read_fuzzy(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzyStructure]:
     """The parameters (names within the loop) and the structure of a fuzzy loop.
 
     ``base_dir`` is the spec's folder, where a ``fis:`` file is looked for.
@@ -124,11 +103,11 @@ def read_fuzzy(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]
     if mirror:
         rules = rules.copy()
         rules[first.size // 2, second.size // 2] = out.size // 2
-    return parameters, FuzzySpec(mode, system, centres, symmetric, gaps, rules, tuple(tuned),
+    return parameters, FuzzyStructure(mode, system, centres, symmetric, gaps, rules, tuple(tuned),
                                  mirror)
 
 
-def _imported(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]:
+def _imported(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzyStructure]:
     """A fuzzy loop whose sets, rules and methods come from a MATLAB ``.fis`` file.
 
     The file's ranges give the default scaling gains (``ge``, ``gde``, ``gu``), which
@@ -160,7 +139,7 @@ def _imported(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzySpec]:
     if mode == "pd+i":
         parameters["gi"] = read_value(node.get("gi"))
     centres = {"e": None, "de": None, "out": None}
-    return parameters, FuzzySpec(mode, system, centres, {}, {}, rules, tuple(tuned), mirror)
+    return parameters, FuzzyStructure(mode, system, centres, {}, {}, rules, tuple(tuned), mirror)
 
 
 def _variable(var: str, node: Node) -> tuple[Partition, np.ndarray | None, bool,

@@ -215,9 +215,7 @@ def _loop(spec: LoopSpec, dt: float) -> PIDLoop | FuzzyLoop:
     if spec.fuzzy is None:
         return PIDLoop(spec.name, dt, spec.derivative_filter, spec.derivative_on,
                        spec.output_limits)
-    f = spec.fuzzy
-    return FuzzyLoop(spec.name, dt, f.mode, f.system, f.centres, f.symmetric, f.gap_counts,
-                     f.rules, f.tuned_rules, spec.output_limits, f.mirror_rules)
+    return FuzzyLoop(spec.name, dt, spec.fuzzy, spec.output_limits)
 
 
 def _batch_size(values: dict[str, Any]) -> int:

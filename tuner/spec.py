@@ -18,7 +18,8 @@ import yaml
 import plants
 from objectives.metrics import METRICS
 from tuner.errors import SpecError
-from tuner.fuzzy_spec import FuzzySpec, read_fuzzy
+from tuner.controllers.fuzzy_loop import FuzzyStructure
+from tuner.fuzzy_spec import read_fuzzy
 from tuner.reader import Node
 from tuner.records import plain
 from tuner.signals import Signal, read_signal
@@ -56,7 +57,7 @@ class LoopSpec:
     derivative_filter: float
     derivative_on: str
     output_limits: tuple[float, float]
-    fuzzy: FuzzySpec | None = None
+    fuzzy: FuzzyStructure | None = None
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ import numpy as np
 from tuner.controllers.fuzzy import FuzzySystem, RuleGroups
 from tuner.ops import Ops
 
-__all__ = ["FuzzyLoop", "centres_from_gaps", "MODES", "VARIABLES"]
+__all__ = ["FuzzyLoop", "FuzzyStructure", "centres_from_gaps", "MODES", "VARIABLES"]
 
 MODES = ("pd", "pd+i", "pi")
 VARIABLES = ("e", "de", "out")
@@ -49,15 +49,11 @@ def centres_from_gaps(gaps: np.ndarray, symmetric: bool) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class FuzzyLoop:
-    """One fuzzy loop; structure is constructor data, the rest are parameters.
+class FuzzyStructure:
+    """What a fuzzy loop is made of, as opposed to its parameters.
 
-    Parameters
+    Attributes
     ----------
-    name
-        Loop name, the prefix of its parameter names.
-    dt
-        Sample time, s.
     mode
         ``pd``, ``pd+i`` or ``pi``.
     system
@@ -68,6 +64,8 @@ class FuzzyLoop:
         partition is explicit (read from a ``.fis`` file).
     symmetric
         Per tuned variable: whether its gaps describe a half partition.
+    gap_counts
+        Per tuned variable: the number of gap parameters.
     rules
         ``(n_e, n_de)`` consequent indices, -1 for no rule; cells listed in
         ``tuned_rules`` come from parameters instead.
@@ -76,12 +74,8 @@ class FuzzyLoop:
     mirror_rules
         Odd symmetry: the cell mirrored through the centre of each tuned cell takes
         the mirrored consequent (``n_out - 1 - k``, or no rule).
-    output_limits
-        Clamp on the loop's output, output units.
     """
 
-    name: str
-    dt: float
     mode: str
     system: FuzzySystem
     centres: dict[str, np.ndarray | None]
@@ -89,8 +83,37 @@ class FuzzyLoop:
     gap_counts: dict[str, int]
     rules: np.ndarray
     tuned_rules: tuple[tuple[int, int], ...]
-    output_limits: tuple[float, float]
     mirror_rules: bool = False
+
+
+@dataclass(frozen=True)
+class FuzzyLoop:
+    """One fuzzy loop: its structure is constructor data, the rest are parameters.
+
+    Parameters
+    ----------
+    name
+        Loop name, the prefix of its parameter names.
+    dt
+        Sample time, s.
+    structure
+        Mode, fuzzy system, set centres and rule table.
+    output_limits
+        Clamp on the loop's output, output units.
+    """
+
+    name: str
+    dt: float
+    structure: FuzzyStructure
+    output_limits: tuple[float, float]
+
+    @property
+    def mode(self) -> str:
+        return self.structure.mode
+
+    @property
+    def system(self) -> FuzzySystem:
+        return self.structure.system
 
     @property
     def state_size(self) -> int:
@@ -100,14 +123,14 @@ class FuzzyLoop:
     def parameter_names(self) -> tuple[str, ...]:
         n = self.name
         names = [f"{n}.ge", f"{n}.gde", f"{n}.gu"] + ([f"{n}.gi"] if self.mode == "pd+i" else [])
-        for var, count in self.gap_counts.items():
+        for var, count in self.structure.gap_counts.items():
             names += [f"{n}.{var}.gap{k + 1}" for k in range(count)]
         for var, partition in zip(VARIABLES, (self.system.first, self.system.second,
                                                self.system.output)):
             sugeno_out = var == "out" and self.system.kind == "sugeno"
             if partition.shape != "triangle" and not partition.is_explicit and not sugeno_out:
                 names.append(f"{n}.{var}.spread")
-        names += [f"{n}.rule.{i}.{j}" for i, j in self.tuned_rules]
+        names += [f"{n}.rule.{i}.{j}" for i, j in self.structure.tuned_rules]
         if self.system.kind == "sugeno":
             names += [f"{n}.z.{label}" for label in self.system.output.labels]
         return tuple(names)
@@ -127,23 +150,23 @@ class FuzzyLoop:
         rows = max(np.size(v) for v in params.values())
         out: dict[str, Any] = {}
         for var in VARIABLES:
-            fixed = self.centres[var]  # None for an explicit (imported) partition
-            if var in self.gap_counts:
+            fixed = self.structure.centres[var]  # None for an explicit (imported) partition
+            if var in self.structure.gap_counts:
                 gaps = np.column_stack([np.broadcast_to(params[f"{n}.{var}.gap{k + 1}"], rows)
-                                        for k in range(self.gap_counts[var])])
-                fixed = centres_from_gaps(gaps, self.symmetric[var])
+                                        for k in range(self.structure.gap_counts[var])])
+                fixed = centres_from_gaps(gaps, self.structure.symmetric[var])
             out[f"{n}#centres.{var}"] = fixed
-        table = self.rules
-        if self.tuned_rules:
-            cells = np.array(self.tuned_rules)
+        table = self.structure.rules
+        if self.structure.tuned_rules:
+            cells = np.array(self.structure.tuned_rules)
             values = np.column_stack([np.broadcast_to(params[f"{n}.rule.{i}.{j}"], rows)
-                                      for i, j in self.tuned_rules])
-            table = np.broadcast_to(self.rules, (rows,) + self.rules.shape).copy()
+                                      for i, j in self.structure.tuned_rules])
+            table = np.broadcast_to(self.structure.rules, (rows,) + self.structure.rules.shape).copy()
             top = self.system.output.size - 1
             chosen = np.clip(np.rint(values), -1, top).astype(int)
             table[:, cells[:, 0], cells[:, 1]] = chosen
-            if self.mirror_rules:
-                n1, n2 = self.rules.shape
+            if self.structure.mirror_rules:
+                n1, n2 = self.structure.rules.shape
                 table[:, n1 - 1 - cells[:, 0], n2 - 1 - cells[:, 1]] = np.where(
                     chosen >= 0, top - chosen, -1)
         out[f"{n}#table"] = table

@@ -35,7 +35,7 @@ def _stack_bank(loops: list[FuzzyLoop], params: dict[str, Any], rows: int) -> tu
 
     arguments = [loop.inference_arguments(params) for loop in loops]
     system = loops[0].system
-    tables = [np.broadcast_to(params[f"{loop.name}#table"], (rows,) + loop.rules.shape)
+    tables = [np.broadcast_to(params[f"{loop.name}#table"], (rows,) + loop.structure.rules.shape)
               for loop in loops]
     rules = RuleGroups.of(np.concatenate(tables), system.output.size)
     sizes = (system.first.size, system.second.size, system.output.size)
