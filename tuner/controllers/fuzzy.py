@@ -260,6 +260,14 @@ class Partition:
             return None
         return b
 
+    def triangle_peaks(self, centres: np.ndarray | None) -> np.ndarray | None:
+        """Peaks ``(R|1, n)`` when this is a triangle partition (derived, or explicit
+        and shaped like one), else None."""
+        if self.shape != "triangle":
+            return None
+        peaks = self.triangle_centres() if self.is_explicit else centres
+        return None if peaks is None else np.atleast_2d(peaks)
+
     def memberships(self, x: np.ndarray, centres: np.ndarray,
                     spread: np.ndarray | float) -> np.ndarray:
         """``(R, n)`` memberships of ``x`` (R,) for centres ``(n,)`` or ``(R, n)``.
@@ -333,18 +341,30 @@ class FuzzySystem:
         """
         x1 = np.clip(x_first, -1.0, 1.0)
         x2 = np.clip(x_second, -1.0, 1.0)
-        w = self.firing(self.first.memberships(x1, centres[0], spreads[0]),
-                        self.second.memberships(x2, centres[1], spreads[1]))
-        rows = w.shape[0]
         if not isinstance(rules, RuleGroups):
             rules = RuleGroups.of(rules, self.output.size)
-        w = np.where(rules.fired, w.reshape(rows, -1), 0.0)
+        peaks = (self.first.triangle_peaks(centres[0]), self.second.triangle_peaks(centres[1]))
+        if peaks[0] is not None and peaks[1] is not None:
+            w, consequent = self._four_rules(x1, x2, rules, *peaks)
+        else:
+            w = self.firing(self.first.memberships(x1, centres[0], spreads[0]),
+                            self.second.memberships(x2, centres[1], spreads[1]))
+            w = np.where(rules.fired, w.reshape(w.shape[0], -1), 0.0)
+            consequent = np.broadcast_to(rules.consequent, w.shape)
+        rows = w.shape[0]
         if self.kind == "sugeno":
             z = np.broadcast_to(singletons, (rows, self.output.size))
-            values = np.take_along_axis(z, np.broadcast_to(rules.consequent, w.shape), axis=1)
+            values = np.take_along_axis(z, consequent, axis=1)
             total = w.sum(axis=1)
             return np.where(total > 0, (w * values).sum(axis=1) / np.maximum(total, _TINY), 0.0)
-        strength = rules.strength(w)  # (R, n_out)
+        if w.shape[1] == 4:  # max per output set over the four cells, column by column
+            strength = np.zeros((rows, self.output.size))
+            index = np.arange(rows)
+            for c in range(4):
+                cell = consequent[:, c]
+                strength[index, cell] = np.maximum(strength[index, cell], w[:, c])
+        else:
+            strength = rules.strength(w)  # (R, n_out)
         if self.output.shape == "triangle" and self.defuzzification == "centroid":
             peaks = (self.output.triangle_centres() if self.output.is_explicit
                      else centres[2])
@@ -358,6 +378,26 @@ class FuzzySystem:
             cut = np.minimum(strength[:, :, None], mu_out)
         aggregate = cut.max(axis=1)  # (R, G)
         return self._defuzzify(aggregate, grid)
+
+    def _four_rules(self, x1: np.ndarray, x2: np.ndarray, rules: RuleGroups,
+                    peaks1: np.ndarray, peaks2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Strengths and consequents ``(R, 4)`` of the only rules that can fire.
+
+        In a triangle partition an input lies between two neighbouring peaks and
+        belongs to those two sets only (memberships ``1 - t`` and ``t``), so at most
+        the four rules of those sets fire: 4 cells instead of ``n1 n2``. Cells with
+        no rule get strength 0.
+        """
+        k1, t1 = _between(x1, peaks1)
+        k2, t2 = _between(x2, peaks2)
+        n2 = peaks2.shape[-1]
+        cells = np.stack([k1 * n2 + k2, k1 * n2 + k2 + 1,
+                          (k1 + 1) * n2 + k2, (k1 + 1) * n2 + k2 + 1], axis=1)
+        mu1 = np.stack([1 - t1, 1 - t1, t1, t1], axis=1)
+        mu2 = np.stack([1 - t2, t2, 1 - t2, t2], axis=1)
+        w = mu1 * mu2 if self.and_method == "product" else np.minimum(mu1, mu2)
+        fired, consequent = _gather(rules.fired, cells), _gather(rules.consequent, cells)
+        return np.where(fired, w, 0.0), consequent
 
     def _output_grid(self, centres: np.ndarray, spread: np.ndarray | float,
                      grid: np.ndarray) -> np.ndarray:
@@ -388,6 +428,22 @@ class FuzzySystem:
         return np.where(fired, value, 0.0)
 
 
+def _between(x: np.ndarray, peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index ``k`` of the left of the two peaks around ``x`` ``(R,)``, and the position
+    ``t`` in ``[0, 1]`` between peaks k and k+1 (clipped beyond the end peaks)."""
+    n = peaks.shape[-1]
+    k = np.clip((peaks <= x[:, None]).sum(axis=1) - 1, 0, n - 2)[:, None]
+    left, right = _gather(peaks, k)[:, 0], _gather(peaks, k + 1)[:, 0]
+    return k[:, 0], np.clip((x - left) / (right - left), 0.0, 1.0)
+
+
+def _gather(table: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``table[r, index[r, c]]`` for a table of one row shared by all, or one per row."""
+    if table.shape[0] == 1:
+        return table[0][index]
+    return np.take_along_axis(table, index, axis=1)
+
+
 def _triangle_centroid(strength: np.ndarray, centres: np.ndarray, implication: str
                        ) -> np.ndarray:
     """Exact centroid of the max-aggregate of cut (or scaled) triangle partition sets.
@@ -402,13 +458,15 @@ def _triangle_centroid(strength: np.ndarray, centres: np.ndarray, implication: s
     a, b = strength[:, :-1], strength[:, 1:]
     if implication == "product":
         cross = a / np.maximum(a + b, _TINY)  # where a (1 - t) = b t
-        area_t = 0.5 * (a + b) - (0.5 * b * cross**2 + 0.5 * a * (1 - cross) ** 2)
-        moment_t = (a / 6 + b / 3
-                    - (b * cross**3 / 3 + a * (1 / 6 - cross**2 / 2 + cross**3 / 3)))
+        c2 = cross * cross
+        c3 = c2 * cross
+        area_t = 0.5 * (a + b) - 0.5 * (b * c2 + a * (1 - cross) * (1 - cross))
+        moment_t = a / 6 + b / 3 - (b * c3 / 3 + a * (1 / 6 - c2 / 2 + c3 / 3))
     else:
         m = np.minimum(np.minimum(a, b), 0.5)  # min(f, g) = min(m, t, 1 - t)
         q = m - m * m  # its area (and twice its moment: it is symmetric about 1/2)
-        s3, b3 = (1 - a) ** 3, b**3
+        s = 1 - a
+        s3, b3 = s * s * s, b * b * b
         area_t = a + b - 0.5 * (a * a + b * b) - q
         moment_t = (1 - s3 - b3) / 6 + 0.5 * (b - q)
     gap = np.diff(centres, axis=-1)
