@@ -10,7 +10,8 @@ description: >
   (symmetric about zero, as positive gaps) and all 49 rule consequents (odd
   symmetric, so 24 per FLC) of the position and tilt FLCs. The search starts from
   the diagonal PD-like rule table and scaling gains that match the tuned PID's
-  proportional and derivative gains near zero (kp ~ gu ge, kd ~ gu gde). The
+  proportional and derivative gains near zero (kp ~ gu ge, kd ~ gu gde), in two
+  stages: gains and set gaps first, then everything with the rules. The
   baseline is the paper's FLC with Table II (configs/nasir2013_flc.yaml); the
   report also shows the tuned PID of balancing_robot_pid.yaml.
 seed: 1
