@@ -94,9 +94,12 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
             raise SpecError("optimiser.options", str(exc)) from None
         except KeyboardInterrupt:
             interrupted = True
-            if latest["result"] is None and result is None:
-                raise
-            result = dataclasses.replace(latest["result"] or result, message="interrupted")
+            if latest["result"] is None:  # nothing found in this stage yet
+                if result is None:
+                    raise
+                result = dataclasses.replace(result, message="interrupted")
+                break
+            result = dataclasses.replace(latest["result"], message="interrupted")
         current.update(_decoded(sub, result.x))
         done["nfev"] += result.nfev
         done["nit"] += result.nit
