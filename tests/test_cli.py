@@ -144,8 +144,10 @@ def test_missing_file_and_broken_yaml_exit_2(tmp_path: Path) -> None:
 
 
 def test_validate_and_list_shipped_configs() -> None:
-    for config in ("balancing_robot_pid.yaml", "nasir2013_literal.yaml"):
-        assert main(["validate", str(ROOT / "configs" / config)]) == 0
+    configs = sorted((ROOT / "configs").glob("*.yaml"))
+    assert len(configs) >= 5
+    for config in configs:
+        assert main(["validate", str(config)]) == 0, config
     result = run_cli("list")
     assert result.returncode == 0
     for word in ("balancing-robot", "cmaes", "de", "nelder-mead", "settling_time", "pid"):
@@ -245,3 +247,15 @@ def test_stage_patterns_that_match_nothing_are_a_path_error(tmp_path: Path) -> N
     result = run_cli("tune", str(spec), "--skip-check", "--out", str(tmp_path / "r"))
     assert result.returncode == 2
     assert result.stderr.startswith("error: optimiser.stages[0].parameters: matches no")
+
+
+def test_paper_gains_stay_up_only_on_the_printed_model(tmp_path: Path) -> None:
+    main(["evaluate", str(ROOT / "configs" / "nasir2013_printed.yaml"), "--gains",
+          str(PAPER_GAINS), "--out", str(tmp_path / "printed")])
+    printed = json.loads((tmp_path / "printed" / "summary.json").read_text())["controllers"][0]
+    assert not printed["fell"]
+    assert printed["metrics"]["paper"]["theta"]["rise_time"] < 0.5  # paper: 0.26 s
+    main(["evaluate", str(ROOT / "configs" / "nasir2013_literal.yaml"), "--gains",
+          str(PAPER_GAINS), "--out", str(tmp_path / "corrected")])
+    corrected = json.loads((tmp_path / "corrected" / "summary.json").read_text())
+    assert corrected["controllers"][0]["failed_at"]["paper"] < 0.3
