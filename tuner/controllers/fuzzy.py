@@ -18,15 +18,18 @@ Partitions
 Rules
     A table ``rules[i, j]``: the output set fired when input 1 is in set i and
     input 2 in set j, or -1 for no rule. Firing strength: ``min`` or ``product`` of
-    the two memberships.
+    the two memberships. With triangle partitions an input belongs to at most two
+    neighbouring sets, so only those four rules are evaluated.
 Mamdani
     Each output set is cut (``min`` implication) or scaled (``product``) by the
-    largest strength among the rules that fire it; the sets are aggregated by
-    ``max`` on a grid of ``resolution`` points over ``[-1, 1]`` and defuzzified
-    by centroid (the exact centroid of the piecewise-linear interpolant of the
-    aggregate through the grid points, as scikit-fuzzy computes it), bisector (the first grid point where the
-    cumulative area reaches half) or mean of maximum (mean of the grid points
-    within 1e-12 of the maximum). No rule fires: output 0.
+    largest strength among the rules that fire it and the sets are aggregated by
+    ``max``. Centroid: over a triangle output partition, the exact centroid of the
+    aggregate, in closed form (which scikit-fuzzy approaches as its grid is
+    refined); otherwise the centroid of the piecewise-linear interpolant of the
+    aggregate through ``resolution`` grid points over ``[-1, 1]``. Bisector: the
+    first grid point where the running sum of the aggregate reaches half its total.
+    Mean of maximum: the mean of the grid points within 1e-12 of the maximum. No
+    rule fires: output 0.
 Sugeno (zero order)
     ``sum_rules w * z[rules] / sum_rules w`` with output singletons ``z``;
     no rule fires: output 0.
