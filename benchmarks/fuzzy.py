@@ -49,11 +49,10 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sim import ROOT, best_time, print_environment  # noqa: E402  (also puts ROOT on sys.path)
+from sim import ROOT, best_time, print_environment, single_scenario_problem  # noqa: E402  (also puts ROOT on sys.path)
 
 from tuner.controllers.fuzzy import FuzzySystem, Partition, generated_rules  # noqa: E402
-from tuner.problem import Problem, build  # noqa: E402
-from tuner.spec import load_text  # noqa: E402
+from tuner.problem import Problem  # noqa: E402
 
 LABELS = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
 CENTRES = np.linspace(-1.0, 1.0, len(LABELS))
@@ -295,16 +294,6 @@ def part_one(quick: bool) -> None:
 
 # --- part 2: the FLC in the loop ----------------------------------------------------------
 
-def make_problem(sim_dt: float, controller_dt: float, duration: float) -> Problem:
-    """The FLC config with the given step and sample time and only the recover scenario."""
-    document = yaml.safe_load(CONFIG.read_text())
-    document["simulation"]["dt"] = sim_dt
-    document["controller"]["dt"] = controller_dt
-    document["scenarios"] = [dict(sc, duration=duration) for sc in document["scenarios"]
-                             if sc["name"] == SCENARIO]
-    return build(load_text(yaml.safe_dump(document, sort_keys=False), source=CONFIG))
-
-
 def stays_up(problem: Problem, gains: dict[str, float]) -> tuple[bool, float]:
     trace = problem.simulate({**problem.values, **gains})
     fell = float(trace.failed_at[0])
@@ -340,7 +329,7 @@ def time_loop(problem: Problem, gains: dict[str, float], batches: tuple[int, ...
 def part_two(quick: bool) -> None:
     duration = 1.0 if quick else 10.0
     batches = SIM_BATCHES[:2] if quick else SIM_BATCHES
-    fine = make_problem(FINE_DT, FINE_DT, duration)
+    fine = single_scenario_problem(CONFIG, SCENARIO, duration, FINE_DT)
     print(f"Part 2: {CONFIG.relative_to(ROOT)} in the loop, scenario {SCENARIO!r}, "
           f"{duration:g} s, three 49-cell Mamdani FLCs (position, tilt, yaw)")
     if BASELINE.is_file():
@@ -358,10 +347,10 @@ def part_two(quick: bool) -> None:
     if gains is None:
         duration = 1.0
         gains = CANDIDATE_GAINS[0]
-        fine = make_problem(FINE_DT, FINE_DT, duration)
+        fine = single_scenario_problem(CONFIG, SCENARIO, duration, FINE_DT)
         print(f"  no candidate stays up: FALLING BACK to a {duration:g} s scenario with "
               f"{gains} (timings are for a falling robot)")
-    shipped = make_problem(SHIPPED_DT, SHIPPED_DT, duration)
+    shipped = single_scenario_problem(CONFIG, SCENARIO, duration, SHIPPED_DT)
     up, fell = stays_up(shipped, gains)
     print(f"  the same gains at the shipped 10 ms step: "
           f"{'stay up' if up else f'fall at t = {fell:g} s'}")

@@ -61,14 +61,15 @@ AGREE = 1e-3  # |final state, tuner - solve_ivp| must be below this
 RTOL, ATOL = 1e-6, 1e-9
 
 
-def make_problem(duration: float, dt: float = DT) -> Problem:
-    """The config with ``dt`` steps (s) and only the recover scenario, of ``duration`` s."""
-    document = yaml.safe_load(CONFIG.read_text())
+def single_scenario_problem(config: Path, scenario: str, duration: float,
+                            dt: float) -> Problem:
+    """``config`` with one scenario of ``duration`` s, integrated and sampled every ``dt`` s."""
+    document = yaml.safe_load(config.read_text())
     document["simulation"]["dt"] = dt
     document["controller"]["dt"] = dt
     document["scenarios"] = [dict(sc, duration=duration) for sc in document["scenarios"]
-                             if sc["name"] == SCENARIO]
-    return build(load_text(yaml.safe_dump(document, sort_keys=False), source=CONFIG))
+                             if sc["name"] == scenario]
+    return build(load_text(yaml.safe_dump(document, sort_keys=False), source=config))
 
 
 def fixed_values(problem: Problem) -> dict[str, float]:
@@ -243,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
                              "the shipped config uses 0.01)")
     args = parser.parse_args(argv)
     duration = 1.0 if args.quick else 10.0
-    problem = make_problem(duration, args.dt)
+    problem = single_scenario_problem(CONFIG, SCENARIO, duration, args.dt)
     ms = f"{args.dt * 1e3:g} ms"
     steps = problem.schedule.t.size - 1
 

@@ -73,18 +73,16 @@ def cmd_list(args: argparse.Namespace) -> int:
     from tuner import optimisers
     from tuner.spec import LOOP_TYPES
 
-    print("plants:")
-    for name, text in plants.describe().items():
-        print(f"  {name:26s} {text}")
-    print("controllers (loop types):")
-    for name, text in LOOP_TYPES.items():
-        print(f"  {name:26s} {text}")
-    print("optimisers:")
-    for name, text in optimisers.describe().items():
-        print(f"  {name:26s} {text}")
-    print("metrics:")
-    for name, info in METRICS.items():
-        print(f"  {name:26s} [{info.unit}] {info.description}")
+    sections = {
+        "plants": plants.describe(),
+        "controllers (loop types)": LOOP_TYPES,
+        "optimisers": optimisers.describe(),
+        "metrics": {name: f"[{info.unit}] {info.description}" for name, info in METRICS.items()},
+    }
+    for title, entries in sections.items():
+        print(f"{title}:")
+        for name, text in entries.items():
+            print(f"  {name:26s} {text}")
     return EXIT_OK
 
 
