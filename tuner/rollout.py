@@ -1,0 +1,107 @@
+"""The closed loop on the CasADi backend: one controller sample as a Function, a scenario as mapaccum.
+
+The plant and controller formulas are the ones ``tuner.simulate`` runs on NumPy,
+evaluated here with ``casadi_ops()``. The closed-loop state is ``z = [x; s]``: the
+plant state ``x`` (n,) followed by the controller state ``s``. One sample maps::
+
+    u_k, s_{k+1} = controller.step(p, s_k, y_k, r_k)        y_k = x_k[measured]
+    x_{k+1}      = RK4^substeps(x_k; u_k held, d_k)
+
+which is exactly one iteration of ``tuner.simulate.simulate`` (without the failure
+bookkeeping, which has no smooth form). A whole scenario is that Function repeated
+with ``Function.mapaccum``, so the expression graph has one sample's size whatever
+the horizon (never an unrolled graph).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tuner.ops import casadi_ops
+from tuner.problem import Problem
+from tuner.simulate import rk4_step
+
+__all__ = ["ClosedLoop", "closed_loop"]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The symbolic closed loop of a Problem.
+
+    Attributes
+    ----------
+    sample
+        ``casadi.Function`` ``(z, p, r, d) -> (z_next, u)``: ``z`` (n + s,), ``p``
+        (P,) the values of ``names``, ``r`` (L,) the loops' references, ``d``
+        (nd, substeps) the disturbances held over each RK4 substep; ``u`` (m,) the
+        plant inputs applied over the sample.
+    initial
+        ``casadi.Function`` ``(x0, p, r0) -> z0``: the closed-loop state at t = 0.
+    names
+        Controller parameter names, in the order of ``p``.
+    n_states
+        Plant state size n (``z[:n]`` is the plant state).
+    """
+
+    sample: Any
+    initial: Any
+    names: tuple[str, ...]
+    n_states: int
+
+    def scenario(self, problem: Problem, index: int) -> Any:
+        """``casadi.Function`` ``(p) -> (Z, U)`` over scenario ``index``'s whole horizon.
+
+        ``Z`` is ``(n + s, N + 1)`` (column k at ``t_k``, the first one ``z0``),
+        ``U`` is ``(m, N)``; the scenario's own parameter overrides must already be
+        in the plant (build the ClosedLoop from ``problem.scenario_plant``).
+        """
+        import casadi as ca
+
+        sc = problem.spec.scenarios[index]
+        n_samples = int(round(sc.duration / problem.controller.dt))
+        x0 = np.array([sc.x0.get(name, 0.0) for name in problem.plant.state_names])
+        references = problem.schedule.references[:, index, :]       # (N + 1, L)
+        disturbances = problem.schedule.disturbances[:n_samples, :, index, :]  # (N, sub, nd)
+        p = ca.MX.sym("p", len(self.names))
+        z0 = self.initial(x0, p, references[0])
+        # mapaccum feeds its first output back; the other inputs get one column per sample
+        run = self.sample.mapaccum("run", n_samples)
+        d_columns = disturbances.transpose(2, 0, 1).reshape(disturbances.shape[2], -1)
+        z, u = run(z0, ca.repmat(p, 1, n_samples), references[:n_samples].T,
+                   ca.DM(d_columns))
+        return ca.Function(f"scenario_{index}", [p], [ca.horzcat(z0, z), u], ["p"], ["Z", "U"])
+
+
+def closed_loop(problem: Problem, plant: Any | None = None) -> ClosedLoop:
+    """The CasADi closed loop of ``problem`` (on ``plant`` if given, e.g. a scenario's)."""
+    import casadi as ca
+
+    ops = casadi_ops()
+    plant = problem.plant if plant is None else plant
+    controller = problem.controller
+    names = controller.parameter_names
+    n = len(plant.state_names)
+    substeps = problem.schedule.disturbances.shape[1]
+    n_loops = len(controller.loops)
+    p = ca.SX.sym("p", len(names))
+    params = controller.prepare({name: p[i] for i, name in enumerate(names)})
+    x = ca.SX.sym("x", n)
+    r = ca.SX.sym("r", n_loops)
+    y = ca.vertcat(*[x[int(i)] for i in problem.measured])
+    s0 = controller.initial_state(y, r, ops)
+    initial = ca.Function("initial", [x, p, r], [ca.vertcat(x, s0)], ["x0", "p", "r0"], ["z0"])
+
+    s = ca.SX.sym("s", s0.shape[0])
+    d = ca.SX.sym("d", len(plant.disturbance_names), substeps)
+    u, s_next = controller.step(params, s, y, r, ops)
+    h = controller.dt / substeps
+    x_next = x
+    for j in range(substeps):
+        x_next = rk4_step(lambda q, j=j: plant.dynamics(q, u, d[:, j], ops), x_next, h)
+    z = ca.vertcat(x, s)
+    sample = ca.Function("sample", [z, p, r, d], [ca.vertcat(x_next, s_next), u],
+                         ["z", "p", "r", "d"], ["z_next", "u"])
+    return ClosedLoop(sample, initial, names, n)
