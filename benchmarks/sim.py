@@ -10,8 +10,10 @@ with ``simulation.dt`` and ``controller.dt`` set to 0.001 s (1 ms RK4 step, 1 ms
 controller sample time), only its ``recover`` scenario (start tilt 0.2 rad), and a
 fixed stabilising gain set. Methods:
 
-* ``tuner``: ``Problem.simulate`` on K = 1, 64, 1024 candidates in one batched call
-  (candidate 0 has the exact gains, the others are perturbed by at most 0.5 %).
+* ``tuner numpy`` and ``tuner compiled``: ``Problem.simulate`` on K = 1, 64, 1024
+  candidates in one batched call (candidate 0 has the exact gains, the others are
+  perturbed by at most 0.5 %), on each ``simulation.backend`` (``tuner.compiled``:
+  the same formulas as generated C, OpenMP threads over rows).
 * ``solve_ivp``: ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) on the
   same plant dynamics (NumPy backend, one ``(1, n)`` row) between controller
   samples, with the tuner's own ``LoopController.step`` every 1 ms, so the control
@@ -55,17 +57,20 @@ SCENARIO = "recover"
 GAINS = {"position.kp": -17.0, "position.ki": 0.41, "position.kd": -35.5,
          "tilt.kp": -436.4, "tilt.ki": 7.9, "tilt.kd": -31.3}
 BATCHES = (1, 64, 1024)
-TARGET_MS = 1.5  # the issue's target: <= 1.5 ms per candidate at K = 1024
+BACKENDS = ("numpy", "compiled")
+#: The issues' targets per candidate at K = 1024: 1.5 ms (the core), 1.0 ms (issue 7).
+TARGETS_MS = (1.5, 1.0)
 TARGET_K = 1024
 AGREE = 1e-3  # |final state, tuner - solve_ivp| must be below this
 RTOL, ATOL = 1e-6, 1e-9
 
 
 def single_scenario_problem(config: Path, scenario: str, duration: float,
-                            dt: float) -> Problem:
+                            dt: float, backend: str = "numpy") -> Problem:
     """``config`` with one scenario of ``duration`` s, integrated and sampled every ``dt`` s."""
     document = yaml.safe_load(config.read_text())
     document["simulation"]["dt"] = dt
+    document["simulation"]["backend"] = backend
     document["controller"]["dt"] = dt
     document["scenarios"] = [dict(sc, duration=duration) for sc in document["scenarios"]
                              if sc["name"] == scenario]
@@ -244,7 +249,9 @@ def main(argv: list[str] | None = None) -> int:
                              "the shipped config uses 0.01)")
     args = parser.parse_args(argv)
     duration = 1.0 if args.quick else 10.0
-    problem = single_scenario_problem(CONFIG, SCENARIO, duration, args.dt)
+    problems = {backend: single_scenario_problem(CONFIG, SCENARIO, duration, args.dt, backend)
+                for backend in BACKENDS}
+    problem = problems["numpy"]
     ms = f"{args.dt * 1e3:g} ms"
     steps = problem.schedule.t.size - 1
 
@@ -255,17 +262,24 @@ def main(argv: list[str] | None = None) -> int:
     print()
 
     rows: list[tuple[str, int, float, str]] = []  # method, K, seconds per candidate, note
-    tuner_final = None
-    for k in BATCHES:
-        values = batch_values(problem, k)
-        repeats = 3 if k < TARGET_K else 2
-        seconds, trace = best_time(lambda: problem.simulate(values), repeats)
-        failed = int(np.isfinite(trace.failed_at).sum())
-        note = f"best of {repeats}" + (f"; {failed} of {k} rows fell" if failed else "")
-        rows.append((f"tuner (RK4 {ms}, batched)", k, seconds / k, note))
-        print(f"  tuner K={k}: {seconds:.3f} s per call", flush=True)
-        if k == 1:
-            tuner_final = trace.x[0, -1]
+    tuner_final = compiled_final = None
+    for backend, candidate in problems.items():
+        label = f"tuner {backend} (RK4 {ms})"
+        if backend == "compiled":
+            candidate.simulator  # compile (or load from the cache) before timing
+            label = f"tuner compiled ({os.cpu_count()} threads)"
+        for k in BATCHES:
+            values = batch_values(candidate, k)
+            repeats = 3 if k < TARGET_K else 2
+            seconds, trace = best_time(lambda: candidate.simulate(values), repeats)
+            failed = int(np.isfinite(trace.failed_at).sum())
+            note = f"best of {repeats}" + (f"; {failed} of {k} rows fell" if failed else "")
+            rows.append((label, k, seconds / k, note))
+            print(f"  {label} K={k}: {seconds:.3f} s per call", flush=True)
+            if k == 1 and backend == "numpy":
+                tuner_final = trace.x[0, -1]
+            if k == 1 and backend == "compiled":
+                compiled_final = trace.x[0, -1]
 
     seconds, ivp_final = best_time(lambda: run_solve_ivp(problem), 1)
     rows.append(("scipy solve_ivp RK45 (a)", 1, seconds, f"tuner controller step every {ms}"))
@@ -283,21 +297,24 @@ def main(argv: list[str] | None = None) -> int:
                      "CONTINUOUS PID states (no sampled controller)"))
         print(f"  python-control: {seconds:.3f} s", flush=True)
 
-    reference = next(r[2] for r in rows if r[0].startswith("tuner") and r[1] == TARGET_K)
+    reference = next(r[2] for r in rows if r[0].startswith("tuner compiled") and r[1] == TARGET_K)
     print()
-    header = f"{'method':<34} {'K':>5} {'ms/candidate':>13} {'x vs tuner@1024':>16}  note"
+    header = f"{'method':<34} {'K':>5} {'ms/candidate':>13} {'x vs compiled@1024':>19}  note"
     print(header)
     print("-" * len(header))
     for method, k, per, note in rows:
-        print(f"{method:<34} {k:>5} {per * 1e3:>13.3f} {per / reference:>15.1f}x  {note}")
+        print(f"{method:<34} {k:>5} {per * 1e3:>13.3f} {per / reference:>18.1f}x  {note}")
     print()
 
     per_10s = reference * 10.0 / duration
-    met = per_10s * 1e3 <= TARGET_MS
     scale = "" if duration == 10.0 else (
         f" (EXTRAPOLATED x{10.0 / duration:g} from {duration:g} s runs; run without --quick)")
-    print(f"target: <= {TARGET_MS} ms per candidate at K = {TARGET_K} (10 s simulation): "
-          f"{per_10s * 1e3:.3f} ms -> {'MET' if met else 'NOT MET'}{scale}")
+    for target in TARGETS_MS:
+        met = per_10s * 1e3 <= target
+        print(f"target: <= {target} ms per candidate at K = {TARGET_K} (10 s simulation, "
+              f"compiled): {per_10s * 1e3:.3f} ms -> {'MET' if met else 'NOT MET'}{scale}")
+    same = np.abs(compiled_final - tuner_final).max()
+    print(f"agreement, final state compiled vs numpy: max |diff| = {same:.2e}")
 
     names = problem.plant.state_names
     diff = np.abs(tuner_final - ivp_final)

@@ -8,18 +8,20 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from functools import cached_property
+from typing import Any, Callable
 
 import numpy as np
 
 import plants
 from objectives.specs import Assessment, Channel, Constraint, assess
+from tuner.compiled import check_backend, simulator
 from tuner.controllers.loops import LoopController, mixing_name
 from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
 from tuner.errors import SpecError
 from tuner.signals import Signal
-from tuner.simulate import Schedule, Trace, simulate
+from tuner.simulate import Schedule, Trace
 from tuner.space import Parameter, Space
 from tuner.spec import LoopSpec, Spec, Tunable
 
@@ -85,8 +87,13 @@ class Problem:
         x0 = np.array([[sc.x0.get(name, 0.0) for name in self.plant.state_names]
                        for sc in self.spec.scenarios])[rows]
         schedule = dataclasses.replace(self.schedule, rows=rows)
-        return simulate(self._plant_rows(rows), self.controller, params, x0, self.measured,
-                        schedule)
+        return self.simulator(self._plant_rows(rows), self.controller, params, x0,
+                              self.measured, schedule)
+
+    @cached_property
+    def simulator(self) -> Callable[..., Trace]:
+        """``simulate`` or its compiled twin, as ``simulation.backend`` asks (built once)."""
+        return simulator(self, self.spec.backend)
 
     def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = (),
                tightened: bool = False) -> Assessment:
@@ -174,6 +181,7 @@ def build(spec: Spec) -> Problem:
         dt=cs.dt, loops=loops, measured=tuple(l.measure for l in cs.loops),
         inputs=plant.input_names, mixing=mixing,
         input_limits=tuple(spec.plant.input_limits[a] for a in plant.input_names))
+    check_backend(spec.backend, controller)
 
     declared: dict[str, Any] = {}
     for l in cs.loops:

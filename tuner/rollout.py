@@ -75,8 +75,14 @@ class ClosedLoop:
         return ca.Function(f"scenario_{index}", [p], [ca.horzcat(z0, z), u], ["p"], ["Z", "U"])
 
 
-def closed_loop(problem: Problem, plant: Any | None = None) -> ClosedLoop:
-    """The CasADi closed loop of ``problem`` (on ``plant`` if given, e.g. a scenario's)."""
+def closed_loop(problem: Problem, plant: Any | None = None,
+                plant_symbols: Any | None = None) -> ClosedLoop:
+    """The CasADi closed loop of ``problem`` (on ``plant`` if given, e.g. a scenario's).
+
+    ``plant_symbols`` is the SX column of free symbols that ``plant``'s parameters
+    were replaced by, if any: it becomes a fifth input ``q`` of ``sample`` (and a
+    fourth of ``initial``), so one Function serves every plant variant.
+    """
     import casadi as ca
 
     ops = casadi_ops()
@@ -92,7 +98,9 @@ def closed_loop(problem: Problem, plant: Any | None = None) -> ClosedLoop:
     r = ca.SX.sym("r", n_loops)
     y = ca.vertcat(*[x[int(i)] for i in problem.measured])
     s0 = controller.initial_state(y, r, ops)
-    initial = ca.Function("initial", [x, p, r], [ca.vertcat(x, s0)], ["x0", "p", "r0"], ["z0"])
+    free, free_names = ([], []) if plant_symbols is None else ([plant_symbols], ["q"])
+    initial = ca.Function("initial", [x, p, r, *free], [ca.vertcat(x, s0)],
+                          ["x0", "p", "r0", *free_names], ["z0"])
 
     s = ca.SX.sym("s", s0.shape[0])
     d = ca.SX.sym("d", len(plant.disturbance_names), substeps)
@@ -102,6 +110,6 @@ def closed_loop(problem: Problem, plant: Any | None = None) -> ClosedLoop:
     for j in range(substeps):
         x_next = rk4_step(lambda q, j=j: plant.dynamics(q, u, d[:, j], ops), x_next, h)
     z = ca.vertcat(x, s)
-    sample = ca.Function("sample", [z, p, r, d], [ca.vertcat(x_next, s_next), u],
-                         ["z", "p", "r", "d"], ["z_next", "u"])
+    sample = ca.Function("sample", [z, p, r, d, *free], [ca.vertcat(x_next, s_next), u],
+                         ["z", "p", "r", "d", *free_names], ["z_next", "u"])
     return ClosedLoop(sample, initial, names, n)

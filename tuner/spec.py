@@ -35,6 +35,8 @@ LOOP_TYPES = {
     "flc": "fuzzy PD-like, PD+I or PI-like; Mamdani or Sugeno; tunable gains, sets, rules",
 }
 PID_GAINS = ("kp", "ki", "kd")
+#: ``simulation.backend``: compiled C when a compiler is present ("auto"), or either one.
+BACKENDS = ("auto", "numpy", "compiled")
 
 
 @dataclass(frozen=True)
@@ -162,7 +164,8 @@ class Spec:
 
     ``margin`` is the fraction by which the search tightens every bound
     (``bound - margin * |bound|``) so the tuned design keeps some slack; the
-    verdict always uses the bounds as written.
+    verdict always uses the bounds as written. ``backend`` is how the batched
+    simulation runs (``BACKENDS``; see ``tuner.compiled``).
     """
 
     name: str
@@ -170,6 +173,7 @@ class Spec:
     seed: int
     plant: PlantSpec
     dt: float
+    backend: str
     controller: ControllerSpec
     scenarios: tuple[ScenarioSpec, ...]
     cost: tuple[CostTerm, ...]
@@ -211,7 +215,8 @@ def load_text(text: str, source: Path | None = None) -> Spec:
                       for n in _nonempty(root.get("scenarios")))
     _unique([s.name for s in scenarios], root.get("scenarios"), "scenario")
     dt = root.get("simulation").get("dt").number(positive=True)
-    root.get("simulation").done(("dt",))
+    backend = root.get("simulation").get("backend", "auto").string(BACKENDS)
+    root.get("simulation").done(("dt", "backend"))
     if controller.dt < dt * (1 - 1e-9) or abs(controller.dt / dt - round(controller.dt / dt)) > 1e-6:
         raise root.get("controller").get("dt").fail(
             f"expected a whole multiple of simulation.dt ({dt:g} s)")
@@ -235,7 +240,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         name=root.get("name", source.stem if source else "spec").string(),
         description=root.get("description", "").string(),
         seed=root.get("seed", 0).integer(minimum=0),
-        plant=plant, dt=dt, controller=controller, scenarios=scenarios, cost=cost,
+        plant=plant, dt=dt, backend=backend, controller=controller, scenarios=scenarios, cost=cost,
         margin=margin,
         optimiser=_optimiser(root.get("optimiser", {})),
         baseline=baseline, compare=compare, source=source,

@@ -72,7 +72,6 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
 
         def callback(r: OptimizeResult, sub: Space = sub, latest: dict = latest,
                      index: int = index) -> None:
-            latest["result"] = r
             best = {**current, **_decoded(sub, r.x)}
             feasible = bool(r.fun < INFEASIBLE)
             append_history(history, {"generation": done["nit"] + r.nit, "stage": index,
@@ -82,6 +81,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
             write_gains(run_dir / "best.yaml", best,
                         f"best so far after {done['nfev'] + r.nfev} simulations "
                         f"(loss {r.fun:.6g})\n" + SIGN_CONVENTION)
+            latest["result"] = r  # only now: an interrupt keeps what best.yaml holds
             if not quiet:
                 print(f"  gen {done['nit'] + r.nit:4d}  sims {done['nfev'] + r.nfev:6d}  "
                       f"best loss {r.fun:.6g}  {'feasible' if feasible else 'infeasible'}",

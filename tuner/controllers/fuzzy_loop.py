@@ -119,6 +119,8 @@ class FuzzyLoop:
     def state_size(self) -> int:
         return 1 if self.mode == "pd" else 2
 
+    symbolic = False  # NumPy only (see ``output``)
+
     @property
     def parameter_names(self) -> tuple[str, ...]:
         n = self.name

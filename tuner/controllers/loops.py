@@ -85,6 +85,11 @@ class LoopController:
         return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
 
     @property
+    def symbolic(self) -> bool:
+        """True when every loop runs on the CasADi backend."""
+        return all(loop.symbolic for loop in self.loops)
+
+    @property
     def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
         """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch)."""
         banks: dict[Any, list[int]] = {}

@@ -50,6 +50,7 @@ class PIDLoop:
     output_limits: tuple[float, float]
 
     state_size = 3  # integral, previous derivative input, filtered derivative
+    symbolic = True  # runs on the CasADi backend
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

@@ -1,0 +1,89 @@
+"""The compiled simulation reproduces the NumPy one: states, inputs and failure times."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tuner import spec as spec_module
+from tuner.cli import main
+from tuner.compiled import compile_loop, compiler_available
+from tuner.problem import build
+from tuner.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
+NAMES = ("position.kp", "position.ki", "position.kd", "tilt.kp", "tilt.ki", "tilt.kd",
+         "mix.VL.position", "mix.VL.tilt", "mix.VR.position", "mix.VR.tilt")
+PAPER = spec_module.read_gains_file(ROOT / "configs" / "gains" / "nasir2013_paper.yaml", NAMES)
+TUNED = spec_module.read_gains_file(ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml",
+                                    NAMES)
+
+pytestmark = pytest.mark.skipif(not compiler_available(), reason="no C compiler")
+
+
+def _batch(problem, rows_of: list[dict[str, float]]) -> tuple:
+    """Rows scenario-major like Problem.simulate, for the given candidates."""
+    k, s = len(rows_of), problem.n_scenarios
+    rows = np.repeat(np.arange(s), k)
+    params = {n: np.tile([{**problem.values, **c}[n] for c in rows_of], s)
+              for n in problem.values}
+    x0 = np.array([[sc.x0.get(n, 0.0) for n in problem.plant.state_names]
+                   for sc in problem.spec.scenarios])[rows]
+    return params, x0, dataclasses.replace(problem.schedule, rows=rows), rows
+
+
+def test_compiled_matches_numpy_including_rows_that_fall() -> None:
+    problem = build(spec_module.load(CONFIG))
+    params, x0, schedule, rows = _batch(problem, [TUNED, PAPER, {}])
+    plant = problem._plant_rows(rows)
+    expected = simulate(plant, problem.controller, params, x0, problem.measured, schedule)
+    got = compile_loop(problem).simulate(plant, problem.controller, params, x0,
+                                         problem.measured, schedule)
+    assert np.isfinite(expected.failed_at).sum() == 2  # the paper's gains fall in both scenarios
+    np.testing.assert_array_equal(got.failed_at, expected.failed_at)
+    np.testing.assert_allclose(got.x, expected.x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got.u, expected.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(got.r, expected.r)
+
+
+def test_plant_parameters_vary_per_row_and_threads_do_not_change_results() -> None:
+    problem = build(spec_module.load(CONFIG))
+    params, x0, schedule, rows = _batch(problem, [TUNED] * 4)
+    masses = np.tile([0.9, 1.13, 1.3, 1.5], problem.n_scenarios)
+    plant = dataclasses.replace(problem.plant, Mp=masses)
+    expected = simulate(plant, problem.controller, params, x0, problem.measured, schedule)
+    one, two = (compile_loop(problem, threads=t).simulate(
+        plant, problem.controller, params, x0, problem.measured, schedule) for t in (1, 2))
+    np.testing.assert_array_equal(one.x, two.x)
+    np.testing.assert_allclose(one.x, expected.x, rtol=1e-9, atol=1e-9)
+    assert len({round(float(v), 6) for v in one.x[:4, -1, 0]}) == 4  # the masses matter
+
+
+def _spec_with(tmp_path: Path, config: Path, backend: str) -> Path:
+    document = yaml.safe_load(config.read_text())
+    document["simulation"]["backend"] = backend
+    for key in ("baseline", "compare"):
+        document.pop(key, None)
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def test_backend_choice_and_its_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    fuzzy = _spec_with(tmp_path, ROOT / "configs" / "balancing_robot_flc.yaml", "compiled")
+    assert main(["validate", str(fuzzy)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: simulation.backend: 'compiled' needs every loop on the CasADi "
+                   "backend; fuzzy loops are not"]
+    problem = build(spec_module.load(_spec_with(tmp_path, CONFIG, "numpy")))
+    assert problem.simulator is simulate
+    problem = build(spec_module.load(_spec_with(tmp_path, CONFIG, "auto")))
+    assert problem.simulator is not simulate
+    bad = _spec_with(tmp_path, CONFIG, "fortran")
+    assert main(["validate", str(bad)]) == 2
+    assert "simulation.backend: unknown value 'fortran'" in capsys.readouterr().err
