@@ -21,7 +21,7 @@ from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
 from tuner.errors import SpecError
 from tuner.signals import Signal
-from tuner.simulate import Schedule, Trace
+from tuner.simulate import Schedule, Trace, simulate
 from tuner.space import Parameter, Space
 from tuner.spec import LoopSpec, Spec, Tunable
 
@@ -94,6 +94,11 @@ class Problem:
     def simulator(self) -> Callable[..., Trace]:
         """``simulate`` or its compiled twin, as ``simulation.backend`` asks (built once)."""
         return simulator(self, self.spec.backend)
+
+    @property
+    def backend(self) -> str:
+        """What the simulations run on: ``"numpy"`` or ``"compiled"``."""
+        return "numpy" if self.simulator is simulate else "compiled"
 
     def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = (),
                tightened: bool = False) -> Assessment:

@@ -138,6 +138,7 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
         **run, "spec": problem.spec.name,
         "spec_file": str(problem.spec.source.resolve()) if problem.spec.source else None,
         "versions": package_versions(),
+        "backend": problem.backend,
         "check": check_lines, "controllers": [o.summary() for o in outcomes]})
     write_text(run_dir / "report.md", markdown_report(problem, outcomes, run, check_lines))
 
