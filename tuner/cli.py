@@ -1,4 +1,4 @@
-"""Command line: ``tuner tune | evaluate | export | check | validate | list``.
+"""Command line: ``tuner tune | evaluate | report | compare | export | check | validate | list``.
 
 Exit status: 0 success (the spec is met), 1 the spec is not met (or is infeasible),
 2 bad input, reported as one line ``path: message`` on stderr.
@@ -199,6 +199,23 @@ def cmd_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    run = Path(args.run)
+    return _write_report([run], Path(args.out) if args.out else run)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    return _write_report([Path(r) for r in args.runs], Path(args.out))
+
+
+def _write_report(runs: list[Path], out: Path) -> int:
+    from tuner.report import write_report
+
+    page = write_report(runs, out)
+    print(f"wrote {out / 'report.md'} and {page}")
+    return EXIT_OK
+
+
 def _print_constraints(outcome) -> None:
     a = outcome.assessment
     from tuner.report import format_value
@@ -230,6 +247,12 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         (("run",), {"metavar": "RUN", "help": "run directory (results/<run-id>)"}),
         (("--format",), {"choices": ["fis"], "default": "fis", "help": "file format"}),
         (("--out",), {"metavar": "DIR", "help": "folder (default RUN/export)"})]),
+    "report": (cmd_report, "write a run's report (report.md, report.html) from its records", [
+        (("run",), {"metavar": "RUN", "help": "run directory (results/<run-id>)"}),
+        (("--out",), {"metavar": "DIR", "help": "folder (default RUN)"})]),
+    "compare": (cmd_compare, "set the controllers of several runs side by side in one report", [
+        (("runs",), {"nargs": "+", "metavar": "RUN", "help": "run directories"}),
+        (("--out",), {"required": True, "metavar": "DIR", "help": "folder for the report"})]),
     "check": (cmd_check, "ask whether any admissible input can meet each scenario", [_SPEC]),
     "validate": (cmd_validate, "load and check a spec without running it", [_SPEC]),
     "list": (cmd_list, "list plants, controllers, optimisers and metrics", []),

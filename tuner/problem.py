@@ -115,6 +115,10 @@ class Problem:
         """The optimisers' objective: unit-cube batch ``(K, dim)`` to losses ``(K,)``."""
         return self.assess(self.simulate(self.candidate_values(z)), tightened=True).loss
 
+    def channels(self) -> dict[tuple[str, str], Channel]:
+        """``(scenario, signal) -> Channel`` of every signal the metrics read, for K = 1."""
+        return self._channels(1)[0]
+
     def scenario_plant(self, index: int) -> Any:
         """The plant with scenario ``index``'s parameter overrides."""
         return dataclasses.replace(self.plant, **self.spec.scenarios[index].params)

@@ -1,15 +1,28 @@
-"""Markdown comparison report in the form of seed 001's Tables III and IV."""
+"""The report of one or more runs, from their records: report.md and report.html.
+
+The report is one document, a list of blocks (headings, paragraphs, bullet lists,
+tables and figures), written out twice: as Markdown, whose figures link PNG files
+in ``figures/``, and as one self-contained HTML page with the same PNGs embedded
+(``tuner.html``). The tables take the form of seed 001's Tables III and IV: per
+scenario and signal, a row per metric and a column per controller, with the
+bound and ✓/✗.
+"""
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Any
+from pathlib import Path
 
 from objectives.metrics import METRICS
-from tuner.outcome import Outcome
-from tuner.problem import REPORT_METRICS, Problem
+from tuner import plots
+from tuner.document import Block, Bullets, Figure, Heading, Paragraph, Table, markdown
+from tuner.html import html_page
+from tuner.problem import REPORT_METRICS
+from tuner.records import write_text
+from tuner.runs import Comparison, ControllerRecord, compare_runs
 
-__all__ = ["markdown_report", "format_value"]
+__all__ = ["report_blocks", "write_report", "format_value"]
 
 _TITLES = {
     "rise_time": "Rise time (s)", "settling_time": "Settling time (s)",
@@ -20,7 +33,7 @@ _TITLES = {
 }
 
 
-def format_value(value: float) -> str:
+def format_value(value: float | None) -> str:
     """A number for a table: 4 significant digits, ``∞`` for a settling that never comes."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
@@ -29,94 +42,163 @@ def format_value(value: float) -> str:
     return f"{value:.4g}"
 
 
-def markdown_report(problem: Problem, outcomes: list[Outcome], run: dict[str, Any],
-                    check_lines: list[str]) -> str:
-    """The whole report: verdict, per-scenario tables, gains, and how the run went.
+def write_report(runs: list[Path], out: Path) -> Path:
+    """Write ``report.md``, ``report.html`` and ``figures/*.png`` for runs into ``out``.
 
-    Parameters
-    ----------
-    problem
-        The problem the outcomes were evaluated on.
-    outcomes
-        Controllers to set side by side (baseline first, tuned last).
-    run
-        ``optimiser``, ``nfev``, ``wall_time_s``, ``seed``, ``run_id`` of the run.
-    check_lines
-        What the feasibility check found.
+    Reads only the runs' records. Returns the path of ``report.html``.
     """
-    spec = problem.spec
-    lines = [f"# {spec.name}: {' vs '.join(o.label for o in outcomes)}", ""]
-    if spec.description:
-        lines += [spec.description.strip(), ""]
-    lines += ["## Verdict", ""]
-    for o in outcomes:
-        met = int(o.assessment.passed[0].sum())
-        total = len(o.assessment.constraints)
-        fell = [f"{name} at {t:.2f} s" for name, t in o.failed_at().items()
-                if t is not None]
-        state = "meets every constraint" if o.feasible else (
-            f"fails: falls ({', '.join(fell)})" if fell else f"fails {total - met} of {total} constraints")
-        lines.append(f"- **{o.label}**: {state} ({met}/{total} constraints met).")
-    lines.append("")
-    if check_lines:
-        lines += ["## Feasibility check (any controller, same actuator limits)", ""]
-        lines += [f"- {line}" for line in check_lines] + [""]
-    for sc in spec.scenarios:
-        lines += _scenario_tables(problem, sc, outcomes)
-    lines += _gains_table(problem, outcomes)
-    lines += ["## Run", ""]
-    for key in ("run_id", "optimiser", "seed", "nfev", "wall_time_s"):
-        if key in run:
-            lines.append(f"- {key}: {run[key]}")
-    lines += ["", "Metric definitions: see README.md, section Metrics. ✓ = meets the spec, "
-              "✗ = does not. A controller that falls has no meaningful response metrics "
-              "in that scenario.", ""]
-    return "\n".join(lines)
+    blocks = report_blocks(compare_runs(runs))
+    images = {}
+    for block in blocks:
+        if isinstance(block, Figure):
+            images[block.name] = block.draw()
+            (out / "figures").mkdir(parents=True, exist_ok=True)
+            _write_bytes(out / "figures" / f"{block.name}.png", images[block.name])
+    write_text(out / "report.md", markdown(blocks))
+    html = out / "report.html"
+    write_text(html, html_page(blocks, images))
+    return html
 
 
-def _scenario_tables(problem: Problem, sc: Any, outcomes: list[Outcome]) -> list[str]:
-    bounds = {(c.signal, c.metric): c.bound for c in problem.constraints if c.scenario == sc.name}
-    signals = list(dict.fromkeys([ch.signal for ch in sc.channels]
-                                 + list(problem.controller.measured)
-                                 + list(problem.plant.input_names)))
-    out = [f"## Scenario `{sc.name}` ({sc.duration:g} s)", ""]
-    for signal in signals:
-        is_input = signal in problem.plant.input_names
+def _write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
+def report_blocks(comparison: Comparison) -> list[Block]:
+    """The whole report: verdict, per-scenario plots and tables, constraints,
+    convergence, fuzzy sets and rules, parameters, and how the runs went."""
+    controllers = comparison.controllers
+    blocks: list[Block] = [Heading(1, comparison.title)]
+    for run in dict.fromkeys(r.description.strip() for r in comparison.runs if r.description):
+        blocks.append(Paragraph(run))
+    blocks += [Heading(2, "Verdict"), Bullets(tuple(_verdict(c) for c in controllers))]
+    for run in comparison.runs:
+        if run.summary.get("check"):
+            where = f" of {run.name}" if len(comparison.runs) > 1 else ""
+            blocks += [Heading(2, f"Feasibility check{where} (any controller, same actuator "
+                                  "limits)"), Bullets(tuple(run.summary["check"]))]
+    for index, sc in enumerate(comparison.scenarios):
+        blocks += [Heading(2, f"Scenario `{sc['name']}` ({sc['duration']:g} s)"),
+                   Figure(f"responses_{sc['name']}",
+                          "Responses and inputs. Black dashed: reference; green band: "
+                          "settling band (green dotted: the settling-time bound, when it "
+                          "falls within the scenario); red dotted: overshoot limit and input "
+                          "limits; grey dotted: 10 % and 90 % of the move, dots: where each "
+                          "controller reaches them (rise time); ×: a fall.",
+                          functools.partial(plots.responses, comparison, index))]
+        blocks += _scenario_tables(sc, controllers)
+    blocks += _constraints_table(comparison)
+    if any(run.history for run in comparison.runs):
+        blocks += [Heading(2, "Convergence"),
+                   Figure("convergence", "Best loss against simulations, per run. Below "
+                          "1e7 every constraint is met (the loss is the cost); 1e7 to 1e10 "
+                          "violates constraints; above 1e10 falls.",
+                          functools.partial(plots.convergence, comparison.runs))]
+    blocks += _fuzzy_blocks(comparison)
+    blocks += _gains_table(controllers)
+    blocks += [Heading(2, "Run")]
+    for run in comparison.runs:
+        blocks.append(Bullets(tuple(f"{key}: {run.summary[key]}" for key in
+                                    ("run_id", "optimiser", "seed", "nfev", "wall_time_s")
+                                    if key in run.summary)))
+    blocks.append(Paragraph(
+        "Metric definitions: see README.md, section Metrics. ✓ = meets the spec, ✗ = does "
+        "not. A controller that falls has no meaningful response metrics in that scenario."))
+    return blocks
+
+
+def _verdict(c: ControllerRecord) -> str:
+    constraints = c.summary["constraints"]
+    met = sum(x["pass"] for x in constraints)
+    total = len(constraints)
+    fell = [f"{name} at {t:.2f} s" for name, t in c.summary["failed_at"].items()
+            if t is not None]
+    state = "meets every constraint" if c.summary["feasible"] else (
+        f"fails: falls ({', '.join(fell)})" if fell else
+        f"fails {total - met} of {total} constraints")
+    return f"**{c.label}**: {state} ({met}/{total} constraints met)."
+
+
+def _scenario_tables(sc: dict, controllers: tuple[ControllerRecord, ...]) -> list[Block]:
+    out: list[Block] = []
+    for channel in sc["signals"]:
+        signal = channel["signal"]
         metrics = [m for m in REPORT_METRICS
-                   if (METRICS[m].kind == "input") == is_input
-                   and any((sc.name, signal, m) in o.assessment.metrics for o in outcomes)]
+                   if (METRICS[m].kind == "input") == (channel["kind"] == "input")
+                   and any((sc["name"], signal, m) in c.metrics for c in controllers)]
         if not metrics:
             continue
-        out += [f"### {signal}", "",
-                "| Specification | Bound | " + " | ".join(o.label for o in outcomes) + " |",
-                "|---|---|" + "---|" * len(outcomes)]
+        rows = []
         for m in metrics:
-            bound = bounds.get((signal, m))
-            cells = []
-            for o in outcomes:
-                fell = o.failed_at()[sc.name] is not None
-                value = float(o.assessment.metrics.get((sc.name, signal, m), [math.nan])[0])
-                text = "fell" if fell else format_value(value)
-                if bound is not None and not fell:
-                    text += " ✓" if math.isfinite(value) and value <= bound else " ✗"
-                cells.append(text)
-            limit = f"≤ {bound:g}" if bound is not None else ""
-            out.append(f"| {_TITLES.get(m, m)} | {limit} | " + " | ".join(cells) + " |")
-        out.append("")
+            bound = channel["bounds"].get(m)
+            cells = [_cell(c, sc["name"], signal, m, bound) for c in controllers]
+            rows.append((_TITLES.get(m, m), f"≤ {bound:g}" if bound is not None else "",
+                         *cells))
+        out += [Heading(3, signal),
+                Table(("Specification", "Bound", *(c.label for c in controllers)),
+                      tuple(rows))]
     return out
 
 
-def _gains_table(problem: Problem, outcomes: list[Outcome]) -> list[str]:
-    ranges = {}
-    for o in outcomes:  # the last (tuned) controller's search ranges win
-        ranges.update({p.name: p for p in o.problem.space.parameters})
-    names = list(dict.fromkeys(n for o in outcomes for n in o.values))
-    out = ["## Parameters", "", "| Parameter | Search range | "
-           + " | ".join(o.label for o in outcomes) + " |",
-           "|---|---|" + "---|" * len(outcomes)]
+def _cell(c: ControllerRecord, scenario: str, signal: str, metric: str,
+          bound: float | None, margin: bool = False) -> str:
+    if c.failed_at(scenario) is not None:
+        return "fell" if bound is None or not margin else "fell ✗"
+    value = c.metrics.get((scenario, signal, metric), math.nan)
+    text = format_value(value)
+    if bound is not None:
+        met = math.isfinite(value) and value <= bound
+        text += " ✓" if met else " ✗"
+        if margin and math.isfinite(value):
+            text += f" ({bound - value:+.3g})"
+    return text
+
+
+def _constraints_table(comparison: Comparison) -> list[Block]:
+    rows = tuple((f"{sc['name']}.{ch['signal']}.{metric}", f"≤ {bound:g}",
+                  *(_cell(c, sc["name"], ch["signal"], metric, bound, margin=True)
+                    for c in comparison.controllers))
+                 for sc in comparison.scenarios for ch in sc["signals"]
+                 for metric, bound in ch["bounds"].items())
+    if not rows:
+        return []
+    return [Heading(2, "Constraints"),
+            Paragraph("Each constraint's value, whether it is met, and its margin (bound "
+                      "minus value, in the metric's unit; negative: violated)."),
+            Table(("Constraint", "Bound", *(c.label for c in comparison.controllers)), rows)]
+
+
+def _fuzzy_blocks(comparison: Comparison) -> list[Block]:
+    out: list[Block] = []
+    for loop in comparison.fuzzy_versions():
+        out += [Heading(2, f"Fuzzy loop `{loop}`"),
+                Figure(f"sets_{loop}", f"Membership functions of {loop}'s e, de and output "
+                       "on their normalised universes [-1, 1]; dashed: where the search "
+                       "started.", functools.partial(plots.memberships, comparison, loop)),
+                Figure(f"rules_{loop}", f"Rule tables of {loop}: the output set fired for "
+                       "each set of e (columns) and de (rows); blank: no rule.",
+                       functools.partial(plots.rules, comparison, loop))]
+    return out
+
+
+def _gains_table(controllers: tuple[ControllerRecord, ...]) -> list[Block]:
+    ranges: dict[str, dict] = {}
+    for c in controllers:  # the last (tuned) controller's search ranges win
+        ranges.update(c.summary["search_ranges"])
+    names = [n for n in dict.fromkeys(n for c in controllers for n in c.summary["parameters"])
+             if ".rule." not in n]
+    rows = []
     for name in names:
         p = ranges.get(name)
-        rng = f"[{p.low:g}, {p.high:g}]" + (" log" if p.log else "") if p else "fixed"
-        cells = [format_value(o.values[name]) if name in o.values else "" for o in outcomes]
-        out.append(f"| {name} | {rng} | " + " | ".join(cells) + " |")
-    return out + [""]
+        span = f"[{p['low']:g}, {p['high']:g}]" + (" log" if p["log"] else "") if p else "fixed"
+        cells = [format_value(c.summary["parameters"][name])
+                 if name in c.summary["parameters"] else "" for c in controllers]
+        rows.append((name, span, *cells))
+    out: list[Block] = [Heading(2, "Parameters"),
+                        Table(("Parameter", "Search range", *(c.label for c in controllers)),
+                              tuple(rows))]
+    if any(".rule." in n for c in controllers for n in c.summary["parameters"]):
+        out.append(Paragraph("Rule consequents are shown as the rule tables above."))
+    return out

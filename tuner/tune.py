@@ -22,9 +22,11 @@ from tuner.errors import SpecError
 from tuner.optimisers import OptimizeResult, get_optimiser
 from tuner.outcome import Outcome, evaluate_outcome
 from tuner.problem import Problem, build
+from tuner.progress import Progress
 from tuner.records import (append_history, package_versions, write_gains, write_json,
                            write_text)
-from tuner.report import markdown_report
+from tuner.report import write_report
+from tuner.runs import report_records, write_metrics
 from tuner.space import Space
 from tuner.spec import StageSpec, load, read_gains_file
 
@@ -51,6 +53,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
     With ``optimiser.stages`` in the spec the budget is split into stages, each
     searching some parameters from the best values found so far (the start of
     each stage is evaluated, so a later stage never loses what an earlier found).
+    A progress line goes to stderr when it is a terminal and ``quiet`` is false.
     """
     if problem.space.dim == 0:
         raise SpecError("controller", "nothing to tune: no parameter has bounds")
@@ -61,6 +64,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
     current = {**problem.values, **_decoded(problem.space, problem.space.start())}
     stages = problem.spec.optimiser.stages or (StageSpec(1.0, None),)
     done = {"nfev": 0, "nit": 0}
+    progress = Progress(budget, quiet)
     result = None
     interrupted = False
     for index, stage in enumerate(stages):
@@ -82,10 +86,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
             write_gains(run_dir / "best.yaml", best,
                         f"best so far after {done['nfev'] + r.nfev} simulations "
                         f"(loss {r.fun:.6g})\n" + SIGN_CONVENTION)
-            if not quiet:
-                print(f"  gen {done['nit'] + r.nit:4d}  sims {done['nfev'] + r.nfev:6d}  "
-                      f"best loss {r.fun:.6g}  {'feasible' if feasible else 'infeasible'}",
-                      flush=True)
+            progress.update(done["nfev"] + r.nfev, r.fun, feasible)
 
         try:
             result = minimize(stage_problem.loss, sub.dim, max(share, 1), rng, x0=sub.start(),
@@ -96,6 +97,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
             interrupted = True
             if latest["result"] is None:  # nothing found in this stage yet
                 if result is None:
+                    progress.close()
                     raise
                 result = dataclasses.replace(result, message="interrupted")
                 break
@@ -105,6 +107,7 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
         done["nit"] += result.nit
         if interrupted:
             break
+    progress.close()
     result = dataclasses.replace(result, nfev=done["nfev"], nit=done["nit"])
     return TuneResult(current, result, time.perf_counter() - start, interrupted)
 
@@ -126,20 +129,21 @@ def _stage_space(space: Space, stage: StageSpec, current: dict[str, float], inde
 def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
                   run: dict[str, Any], check_lines: list[str], gains: dict[str, float] | None,
                   header: str) -> None:
-    """``spec.yaml``, ``gains.yaml``, ``summary.json``, ``report.md`` and ``traces/``."""
+    """``spec.yaml``, ``gains.yaml``, ``summary.json``, ``metrics.csv``, ``traces/``, then
+    the report (``report.md``, ``report.html``, ``figures/``) from those records."""
     write_text(run_dir / "spec.yaml", yaml.safe_dump(problem.spec.to_dict(), sort_keys=False))
     if problem.spec.source is not None:
         write_text(run_dir / "input.yaml", problem.spec.source.read_text())
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
-    for o in outcomes:
-        o.write_traces(run_dir / "traces", _slug(o.label))
+    traces = [o.write_traces(run_dir / "traces", _slug(o.label)) for o in outcomes]
+    write_metrics(run_dir / "metrics.csv", outcomes)
     write_json(run_dir / "summary.json", {
         **run, "spec": problem.spec.name,
         "spec_file": str(problem.spec.source.resolve()) if problem.spec.source else None,
-        "versions": package_versions(),
-        "check": check_lines, "controllers": [o.summary() for o in outcomes]})
-    write_text(run_dir / "report.md", markdown_report(problem, outcomes, run, check_lines))
+        "versions": package_versions(), "check": check_lines,
+        **report_records(problem, outcomes, traces, run_dir, searched=gains is not None)})
+    write_report([run_dir], run_dir)
 
 
 def reference_outcomes(problem: Problem) -> list[Outcome]:
