@@ -279,9 +279,12 @@ def rules(comparison: Comparison, loop: str) -> bytes:
         out_labels = record["variables"]["out"]["labels"]
         grid = np.ma.masked_less(table.astype(float), 0)
         ax.imshow(grid, cmap="RdBu_r", vmin=0, vmax=len(out_labels) - 1)
+        middle = (len(out_labels) - 1) / 2
         for (row, column), k in np.ndenumerate(table):
-            if k >= 0:
-                ax.text(column, row, out_labels[k], ha="center", va="center", fontsize=7)
+            if k >= 0:  # white on the dark ends of the colour map
+                dark = abs(k - middle) > 0.6 * middle
+                ax.text(column, row, out_labels[k], ha="center", va="center", fontsize=7,
+                        color="white" if dark else "black")
         ax.set_xticks(range(table.shape[1]), record["variables"]["e"]["labels"], fontsize=7)
         ax.set_yticks(range(table.shape[0]), record["variables"]["de"]["labels"], fontsize=7)
         ax.set_xlabel("e")

@@ -1,0 +1,253 @@
+"""Reports from run records: report.md, a self-contained report.html, compare, progress."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from tuner.cli import main
+from tuner.progress import Progress
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+PID = ROOT / "configs" / "balancing_robot_pid.yaml"
+PAPER_GAINS = ROOT / "configs" / "gains" / "nasir2013_paper.yaml"
+FLC = ROOT / "configs" / "nasir2013_flc.yaml"
+FLC_GAINS = ROOT / "configs" / "gains" / "nasir2013_flc_baseline.yaml"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+TABLE_II = [["NB", "NM", "NS", "NS", "PS", "PM", "PB"],  # rows de NB..PB, columns e NB..PB
+            [None, "NM", "NS", "NS", "PS", "PM", None],
+            [None, None, "NS", "NS", "PS", None, None],
+            ["NB", "NM", "NS", "ZE", "PS", "PM", "PB"],
+            [None, None, "NS", "PS", "PS", None, None],
+            [None, "NM", "NS", "PS", "PS", None, None],
+            ["NB", "NM", "NS", "PS", "PS", None, "PM"]]
+LABELS = ["NB", "NM", "NS", "ZE", "PS", "PM", "PB"]
+
+
+def small_spec(folder: Path, seed: int = 1) -> Path:
+    """The main config shortened: 3 s scenarios, 32 simulations."""
+    spec = yaml.safe_load(PID.read_text())
+    for scenario in spec["scenarios"]:
+        scenario["duration"] = 3
+        for channel in scenario["specs"].values():
+            channel.pop("settling_time", None)
+    spec["seed"] = seed
+    spec["optimiser"] = {"name": "cmaes", "budget": 32, "options": {"popsize": 16}}
+    spec["baseline"]["gains"] = str(PAPER_GAINS)
+    path = folder / f"spec{seed}.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Two short tuning runs of the same spec with different seeds."""
+    folder = tmp_path_factory.mktemp("runs")
+    out = []
+    for seed in (1, 2):
+        run = folder / f"run{seed}"
+        main(["tune", str(small_spec(folder, seed)), "--out", str(run), "--skip-check",
+              "--quiet"])
+        out.append(run)
+    return out[0], out[1]
+
+
+def images(page: str) -> list[Image.Image]:
+    """Every image of an HTML page, decoded from its base64 data URI."""
+    sources = re.findall(r'<img [^>]*src="([^"]*)"', page)
+    assert all(s.startswith("data:image/png;base64,") for s in sources)
+    return [Image.open(io.BytesIO(base64.b64decode(s.split(",", 1)[1]))) for s in sources]
+
+
+def test_tune_writes_a_self_contained_report_with_its_figures(runs) -> None:
+    run, _ = runs
+    page = (run / "report.html").read_text()
+    pictures = images(page)
+    # two scenarios and the convergence plot, each a real picture with ink on it
+    assert len(pictures) == 3
+    for picture in pictures:
+        assert picture.format == "PNG" and min(picture.size) > 200
+        assert np.asarray(picture.convert("L")).std() > 10
+    assert not re.search(r'(src|href)="(?!data:|#)', page)  # no external resource
+    assert "http://" not in page and "https://" not in page
+    names = sorted(p.name for p in (run / "figures").iterdir())
+    assert names == ["convergence.png", "responses_recover.png", "responses_step.png"]
+    markdown = (run / "report.md").read_text()
+    for name in names:
+        assert f"(figures/{name})" in markdown
+
+
+def test_report_tables_hold_the_recorded_metrics(runs) -> None:
+    run, _ = runs
+    summary = json.loads((run / "summary.json").read_text())
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    tuned = summary["controllers"][-1]
+    recorded = {(r["scenario"], r["signal"], r["metric"]): float(r["value"])
+                for r in rows if r["controller"] == "tuned"}
+    for scenario, signals in tuned["metrics"].items():
+        for signal, metrics in signals.items():
+            for metric, value in metrics.items():
+                exact = recorded[(scenario, signal, metric)]
+                assert (value is None and not math.isfinite(exact)) or value == exact
+    page = (run / "report.html").read_text()
+    rise = tuned["metrics"]["step"]["x"]["rise_time"]
+    assert f"{rise:.4g}" in page
+    constraint = tuned["constraints"][0]
+    margin = constraint["bound"] - constraint["value"]
+    assert f"({margin:+.3g})" in (run / "report.md").read_text()
+
+
+def test_report_reads_only_the_records(runs, tmp_path: Path, monkeypatch) -> None:
+    run, _ = runs
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    for name in ("report.md", "report.html", "input.yaml"):
+        (copy / name).unlink()
+    shutil.rmtree(copy / "figures")
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("the report simulated")
+
+    monkeypatch.setattr("tuner.problem.Problem.simulate", no_simulation)
+    assert main(["report", str(copy)]) == 0
+    again = (copy / "report.md").read_text()
+    assert again == (run / "report.md").read_text()
+    assert len(images((copy / "report.html").read_text())) == 3
+
+
+def test_compare_sets_runs_side_by_side(runs, tmp_path: Path) -> None:
+    first, second = runs
+    out = tmp_path / "cmp"
+    assert main(["compare", str(first), str(second), "--out", str(out)]) == 0
+    markdown = (out / "report.md").read_text()
+    # the shared baseline once, the two tuned controllers told apart by their runs
+    assert (f"| Specification | Bound | paper (Ziegler-Nichols) | tuned ({first.name}) | "
+            f"tuned ({second.name}) |") in markdown
+    assert len(images((out / "report.html").read_text())) == 3
+    assert markdown.count("- run_id:") == 2
+
+
+def test_compare_rejects_other_scenarios_and_non_runs(runs, tmp_path: Path, capsys) -> None:
+    first, _ = runs
+    other = tmp_path / "other"
+    shutil.copytree(first, other)
+    summary = json.loads((other / "summary.json").read_text())
+    summary["scenarios"] = summary["scenarios"][:1]
+    (other / "summary.json").write_text(json.dumps(summary))
+    capsys.readouterr()
+    assert main(["compare", str(first), str(other), "--out", str(tmp_path / "x")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"error: {other}: expected the same scenarios as {first}, in order: recover, step")
+    assert main(["report", str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
+
+
+def test_fuzzy_records_hold_the_papers_sets_and_table_ii(tmp_path: Path) -> None:
+    out = tmp_path / "flc"
+    main(["evaluate", str(FLC), "--gains", str(FLC_GAINS), "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    fuzzy = summary["controllers"][0]["fuzzy"]
+    assert sorted(fuzzy) == ["position", "tilt", "yaw"]
+    centres = np.linspace(-1, 1, 7)  # evenly spaced sets, shoulders at the ends
+    for loop in fuzzy.values():
+        for var in ("e", "de", "out"):
+            v = loop["variables"][var]
+            a, b, c = (np.array(row) for row in v["parameters"])
+            assert v["shape"] == "triangle" and v["labels"] == LABELS
+            np.testing.assert_allclose(b, centres, atol=1e-12)
+            np.testing.assert_allclose(a[1:], centres[:-1], atol=1e-12)
+            np.testing.assert_allclose(c[:-1], centres[1:], atol=1e-12)
+            assert v["open_left"] == [True] + [False] * 6
+            assert v["open_right"] == [False] * 6 + [True]
+        # rules[i][j] is set i of e, j of de: the transpose of the table as printed
+        table = [[LABELS[k] if k >= 0 else None for k in row] for row in loop["rules"]]
+        assert [list(col) for col in zip(*table)] == TABLE_II
+    assert summary["search_start"] is None  # evaluated, not searched
+    names = sorted(p.name for p in (out / "figures").iterdir())
+    assert names == ["responses_recover.png", "responses_step.png"] + sorted(
+        f"{kind}_{loop}.png" for kind in ("rules", "sets") for loop in fuzzy)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+def test_headless_chromium_shows_every_plot(runs, tmp_path: Path) -> None:
+    run, _ = runs
+    page = (run / "report.html").read_text()
+    # a copy that writes, once loaded, how each image decoded into the page
+    probe = ("<script>window.addEventListener('load', () => { document.body.dataset.images ="
+             " [...document.images].map(i => i.complete && i.naturalWidth > 0 &&"
+             " i.getBoundingClientRect().height > 0 ? 'ok' : 'broken').join(','); });"
+             "</script>")
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.replace("</body>", probe + "</body>"))
+    flags = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+             "--no-first-run", "--disable-background-networking", "--disable-component-update",
+             "--disable-sync", f"--user-data-dir={tmp_path / 'profile'}",
+             "--virtual-time-budget=5000"]
+    dom = subprocess.run(flags + ["--dump-dom", probed.as_uri()], capture_output=True,
+                         text=True, timeout=120).stdout
+    assert re.search(r'data-images="([^"]*)"', dom).group(1) == "ok,ok,ok"
+    shot = tmp_path / "shot.png"
+    subprocess.run(flags + ["--window-size=1200,1600", f"--screenshot={shot}",
+                            (run / "report.html").as_uri()], capture_output=True, timeout=120)
+    pixels = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    coloured = np.abs(pixels - pixels.mean(axis=2, keepdims=True)).max(axis=2) > 60
+    assert coloured.mean() > 0.001  # plot lines in colour, not a blank or grey page
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", CONFIGS, ids=[c.stem for c in CONFIGS])
+def test_every_shipped_config_produces_a_report(config: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    status = main(["tune", str(config), "--budget", "8", "--skip-check", "--force",
+                   "--quiet", "--out", str(out)])
+    assert status in (0, 1)
+    pictures = images((out / "report.html").read_text())
+    scenarios = len(json.loads((out / "summary.json").read_text())["scenarios"])
+    assert len(pictures) >= scenarios + 1
+    assert all(np.asarray(p.convert("L")).std() > 10 for p in pictures)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_draws_one_line_on_a_terminal_only() -> None:
+    screen = _Terminal()
+    progress = Progress(100, stream=screen)
+    progress.update(50, 1.5e7, False)
+    progress.update(100, 12.5, True)
+    progress.close()
+    first, second = screen.getvalue().split("\r")[1:]
+    assert "50/100 simulations" in first and "infeasible" in first
+    assert second.startswith("  [" + "#" * 24 + "] 100/100") and second.endswith("\n")
+    assert "best loss 12.5  feasible" in second and len(second) == len(first) + 1
+    for quiet, stream in ((True, _Terminal()), (False, io.StringIO())):
+        silent = Progress(100, quiet=quiet, stream=stream)
+        silent.update(10, 1.0, True)
+        silent.close()
+        assert stream.getvalue() == ""
+
+
+def test_tune_is_silent_on_stderr_when_it_is_not_a_terminal(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path)
+    result = subprocess.run([sys.executable, "-m", "tuner", "tune", str(spec), "--out",
+                             str(tmp_path / "run"), "--skip-check", "--budget", "16"],
+                            capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert result.returncode in (0, 1)
+    assert result.stderr == ""
+    assert "\r" not in result.stdout
