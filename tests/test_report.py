@@ -216,8 +216,11 @@ def test_every_shipped_config_produces_a_report(config: Path, tmp_path: Path) ->
                    "--quiet", "--out", str(out)])
     assert status in (0, 1)
     pictures = images((out / "report.html").read_text())
-    scenarios = len(json.loads((out / "summary.json").read_text())["scenarios"])
-    assert len(pictures) >= scenarios + 1
+    summary = json.loads((out / "summary.json").read_text())
+    fuzzy = {loop for c in summary["controllers"] for loop in c["fuzzy"]}
+    searched = (out / "history.jsonl").is_file()  # a whole generation ran
+    # a figure per scenario, the convergence, and the sets and rules of each fuzzy loop
+    assert len(pictures) == len(summary["scenarios"]) + searched + 2 * len(fuzzy)
     assert all(np.asarray(p.convert("L")).std() > 10 for p in pictures)
 
 

@@ -1,9 +1,10 @@
-"""Run records on disk, all text and all written atomically (temporary file, then rename).
+"""Run records on disk, all text (but the report's PNGs) and all written atomically
+(temporary file, then rename).
 
 A run directory holds ``spec.yaml`` (the resolved spec), ``gains.yaml``,
-``history.jsonl`` (a line per generation), ``summary.json``, ``report.md`` and
-``traces/*.csv``. Non-finite numbers (a settling time that never comes) are
-written as JSON ``null``.
+``history.jsonl`` (a line per generation), ``summary.json``, ``metrics.csv``,
+``traces/*.csv`` and the report (``report.md``, ``report.html``, ``figures/*.png``).
+Non-finite numbers (a settling time that never comes) are written as JSON ``null``.
 """
 
 from __future__ import annotations
@@ -22,18 +23,23 @@ import numpy as np
 import yaml
 
 __all__ = [
-    "write_text", "write_gains", "append_history", "write_json", "write_traces",
+    "write_text", "write_bytes", "write_gains", "append_history", "write_json", "write_traces",
     "package_versions", "new_run_dir", "plain",
 ]
 
 
 def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a reader sees the old file or the new one."""
+    """Write ``text`` to ``path`` atomically, as UTF-8."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: a reader sees the old file or the new one."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -19,7 +19,7 @@ from tuner import plots
 from tuner.document import Block, Bullets, Figure, Heading, Paragraph, Table, markdown
 from tuner.html import html_page
 from tuner.problem import REPORT_METRICS
-from tuner.records import write_text
+from tuner.records import write_bytes, write_text
 from tuner.runs import Comparison, ControllerRecord, compare_runs
 
 __all__ = ["report_blocks", "write_report", "format_value"]
@@ -52,25 +52,19 @@ def write_report(runs: list[Path], out: Path) -> Path:
     for block in blocks:
         if isinstance(block, Figure):
             images[block.name] = block.draw()
-            (out / "figures").mkdir(parents=True, exist_ok=True)
-            _write_bytes(out / "figures" / f"{block.name}.png", images[block.name])
+            write_bytes(out / "figures" / f"{block.name}.png", images[block.name])
     write_text(out / "report.md", markdown(blocks))
     html = out / "report.html"
     write_text(html, html_page(blocks, images))
     return html
 
 
-def _write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-
-
 def report_blocks(comparison: Comparison) -> list[Block]:
     """The whole report: verdict, per-scenario plots and tables, constraints,
     convergence, fuzzy sets and rules, parameters, and how the runs went."""
     controllers = comparison.controllers
-    blocks: list[Block] = [Heading(1, comparison.title)]
+    names = " + ".join(dict.fromkeys(r.name for r in comparison.runs))
+    blocks: list[Block] = [Heading(1, f"{names}: {' vs '.join(c.label for c in controllers)}")]
     for run in dict.fromkeys(r.description.strip() for r in comparison.runs if r.description):
         blocks.append(Paragraph(run))
     blocks += [Heading(2, "Verdict"), Bullets(tuple(_verdict(c) for c in controllers))]

@@ -148,7 +148,7 @@ def write_metrics(path: Path, outcomes: list[Outcome]) -> None:
 
 
 # --- reading --------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ControllerRecord:
     """One controller of a run, as recorded.
 
@@ -230,11 +230,6 @@ class Comparison:
                 out.setdefault(loop, []).append((c.label, record, index))
         return out
 
-    @property
-    def title(self) -> str:
-        names = " + ".join(dict.fromkeys(r.name for r in self.runs))
-        return f"{names}: {' vs '.join(c.label for c in self.controllers)}"
-
 
 def read_run(path: Path) -> RunRecord:
     """Read a run directory's records; SpecError naming the folder if it is not one."""
@@ -254,17 +249,22 @@ def read_run(path: Path) -> RunRecord:
 
 
 def _controllers(run: RunRecord) -> list[ControllerRecord]:
+    """The run's controllers with their metrics and traces; SpecError if a file is missing."""
     metrics: dict[str, dict[tuple[str, str, str], float]] = {}
-    with (run.path / "metrics.csv").open(newline="") as handle:
-        for row in csv.DictReader(handle):
-            metrics.setdefault(row["controller"], {})[
-                (row["scenario"], row["signal"], row["metric"])] = float(row["value"])
-    out = []
-    for entry in run.summary["controllers"]:
-        traces = {scenario: _read_csv(run.path / file)
-                  for scenario, file in entry["traces"].items()}
-        out.append(ControllerRecord(entry["label"], run, entry,
-                                    metrics.get(entry["label"], {}), traces))
+    try:
+        with (run.path / "metrics.csv").open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                metrics.setdefault(row["controller"], {})[
+                    (row["scenario"], row["signal"], row["metric"])] = float(row["value"])
+        out = []
+        for entry in run.summary["controllers"]:
+            traces = {scenario: _read_csv(run.path / file)
+                      for scenario, file in entry["traces"].items()}
+            out.append(ControllerRecord(entry["label"], run, entry,
+                                        metrics.get(entry["label"], {}), traces))
+    except OSError as exc:
+        raise SpecError(str(run.path), f"incomplete run record: cannot read "
+                                       f"{Path(exc.filename).name}") from None
     return out
 
 
