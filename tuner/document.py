@@ -51,7 +51,7 @@ Block = Union[Heading, Paragraph, Bullets, Table, Figure]
 
 
 def markdown(blocks: list[Block]) -> str:
-    """The document as Markdown; figures link ``figures/<name>.png``."""
+    """The document as Markdown; figures link ``figures/<name>.png``, captioned below."""
     lines: list[str] = []
     for block in blocks:
         if isinstance(block, Heading):
@@ -65,6 +65,6 @@ def markdown(blocks: list[Block]) -> str:
                       "|" + "---|" * len(block.header)]
             lines += ["| " + " | ".join(row) + " |" for row in block.rows]
         else:
-            lines.append(f"![{block.caption}](figures/{block.name}.png)")
+            lines += [f"![{block.name}](figures/{block.name}.png)", "", f"*{block.caption}*"]
         lines.append("")
     return "\n".join(lines)
