@@ -107,8 +107,8 @@ class LoopController:
         out = dict(params)
         for loop in self.loops:
             out.update(loop.prepare(params))
-        rows = max(np.size(v) for v in params.values())
         for b, bank in enumerate(self.fuzzy_banks):
+            rows = max(np.size(v) for v in params.values())
             out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)
         return out
 
