@@ -17,6 +17,7 @@ import yaml
 
 import plants
 from objectives.metrics import METRICS
+from tuner.baselines.options import BaselineOptions, read_baselines
 from tuner.errors import SpecError
 from tuner.controllers.fuzzy_loop import FuzzyStructure
 from tuner.fuzzy_spec import read_fuzzy
@@ -162,7 +163,8 @@ class Spec:
 
     ``margin`` is the fraction by which the search tightens every bound
     (``bound - margin * |bound|``) so the tuned design keeps some slack; the
-    verdict always uses the bounds as written.
+    verdict always uses the bounds as written. ``baselines`` holds the settings of
+    ``tuner baseline`` (``tuner.baselines.options``).
     """
 
     name: str
@@ -178,6 +180,7 @@ class Spec:
     baseline: CompareSpec | None
     compare: tuple[CompareSpec, ...]
     source: Path | None
+    baselines: BaselineOptions
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec as plain data (for run records)."""
@@ -239,6 +242,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         margin=margin,
         optimiser=_optimiser(root.get("optimiser", {})),
         baseline=baseline, compare=compare, source=source,
+        baselines=read_baselines(root.get("baselines", {}), plant_cls),
     )
     root.done()
     return spec

@@ -1,0 +1,75 @@
+"""Shared test fixtures: a linear third-order plant 1/(s+1)^3 registered as a plant id."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+import yaml
+
+import plants
+from tuner.ops import Ops
+
+
+@dataclass(frozen=True)
+class ThirdOrder:
+    """Three first-order lags in series, y = x3 = u / (s + 1)^3, plus a constant load.
+
+    Parameters
+    ----------
+    load : float
+        Constant input the actuator must cancel (input units), so the equilibrium
+        input is ``x1 + load``, not 0.
+    """
+
+    load: float = 0.0
+
+    state_names: ClassVar[tuple[str, ...]] = ("x1", "x2", "y")
+    state_units: ClassVar[tuple[str, ...]] = ("1", "1", "1")
+    input_names: ClassVar[tuple[str, ...]] = ("u",)
+    input_units: ClassVar[tuple[str, ...]] = ("1",)
+    disturbance_names: ClassVar[tuple[str, ...]] = ("w",)
+    disturbance_units: ClassVar[tuple[str, ...]] = ("1",)
+    state_limits: ClassVar[dict[str, tuple[float, float]]] = {"y": (-1e6, 1e6)}
+
+    def dynamics(self, x: Any, u: Any, d: Any, ops: Ops) -> Any:
+        x1, x2, y = ops.unpack(x)
+        (v,), (w,) = ops.unpack(u), ops.unpack(d)
+        return ops.pack([-x1 + v + w - self.load, -x2 + x1, -y + x2])
+
+    def failed(self, x: np.ndarray) -> np.ndarray:
+        return ~np.all(np.isfinite(x), axis=-1) | (np.abs(x[..., 2]) >= 1e6)
+
+
+#: Ultimate gain and period of 1/(s+1)^3: the phase is -180 deg at w = sqrt(3).
+KU, TU = 8.0, 2 * math.pi / math.sqrt(3)
+
+
+@pytest.fixture
+def third_order(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
+    """A function writing a spec for a PID loop on ThirdOrder; keyword changes go in the spec."""
+    monkeypatch.setitem(plants.PLANTS, "third-order", f"{__name__}:ThirdOrder")
+
+    def write(dt: float = 0.01, kp: Any = 1.0, ki: Any = 0.0, kd: Any = 0.0,
+              derivative_filter: float = 0.0, **changes: Any) -> Path:
+        spec = {
+            "plant": {"id": "third-order"},
+            "simulation": {"dt": dt},
+            "controller": {"dt": dt, "loops": [
+                {"name": "out", "measure": "y", "kp": kp, "ki": ki, "kd": kd,
+                 "derivative_filter": derivative_filter}],
+                "mixing": {"u": {"out": 1}}},
+            "scenarios": [{"name": "step", "duration": 20,
+                           "references": {"y": {"type": "step", "at": 0, "value": 1.0}},
+                           "specs": {"y": {"overshoot": 50}}}],
+        }
+        spec.update(changes)
+        path = tmp_path / "third_order.yaml"
+        path.write_text(yaml.safe_dump(spec, sort_keys=False))
+        return path
+
+    return write

@@ -1,0 +1,46 @@
+"""What a baseline needs to know about each PID loop: its gains' sign and which terms it has."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tuner.problem import Problem
+
+__all__ = ["LoopInfo", "loop_infos"]
+
+
+@dataclass(frozen=True)
+class LoopInfo:
+    """One PID loop as a baseline designs it.
+
+    Attributes
+    ----------
+    name, index
+        Loop name and position in the controller.
+    sign
+        +1 or -1: the sign of the loop's proportional gain at the start values
+        (the robot's loops push with negative gains, u = -K (y - r)).
+    terms
+        The gains the loop has: ``kp`` always, ``ki`` and ``kd`` unless the spec
+        fixes them at 0 (a PI loop has ``("kp", "ki")``).
+    """
+
+    name: str
+    index: int
+    sign: float
+    terms: tuple[str, ...]
+
+    def parameter(self, term: str) -> str:
+        """The parameter name of gain ``term`` (``kp``, ``ki``, ``kd``)."""
+        return f"{self.name}.{term}"
+
+
+def loop_infos(problem: Problem, values: dict[str, float]) -> list[LoopInfo]:
+    """Every loop of the spec, in order (the caller checks that they are PID loops)."""
+    out = []
+    for j, spec in enumerate(problem.spec.controller.loops):
+        terms = tuple(t for t in ("kp", "ki", "kd")
+                      if t == "kp" or spec.parameters[t] != 0.0)
+        sign = -1.0 if values[f"{spec.name}.kp"] < 0 else 1.0
+        out.append(LoopInfo(spec.name, j, sign, terms))
+    return out
