@@ -1,4 +1,4 @@
-"""Command line: ``tuner tune | evaluate | export | check | validate | list``.
+"""Command line: ``tuner tune | evaluate | export | check | linearise | baseline | validate | list``.
 
 Exit status: 0 success (the spec is met), 1 the spec is not met (or is infeasible),
 2 bad input, reported as one line ``path: message`` on stderr.
@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+from tuner.baselines import METHODS
 from tuner.errors import SpecError
 
 __all__ = ["main"]
@@ -171,23 +172,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    import json
-
     from tuner.controllers.fuzzy_loop import FuzzyLoop
     from tuner.fis import write_fis
-    from tuner.problem import build
     from tuner.records import write_text
-    from tuner.spec import load_text, read_gains_file
 
     run = Path(args.run)
-    try:
-        summary = json.loads((run / "summary.json").read_text())
-        text = (run / "input.yaml").read_text()
-    except (OSError, ValueError):
-        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
-    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
-    problem = build(load_text(text, source=source))
-    values = {**problem.values, **read_gains_file(run / "gains.yaml", tuple(problem.values))}
+    problem, values = _load_run(run)
     loops = [loop for loop in problem.controller.loops if isinstance(loop, FuzzyLoop)]
     if not loops:
         raise SpecError(str(run), "the run's controller has no fuzzy loop to export")
@@ -197,6 +187,85 @@ def cmd_export(args: argparse.Namespace) -> int:
         write_text(path, write_fis(loop, values, f"{problem.spec.name}_{loop.name}"))
         print(f"wrote {path}")
     return EXIT_OK
+
+
+def _load_run(run: Path):
+    """A run directory's problem (from its input.yaml) and its tuned values."""
+    import json
+
+    from tuner.problem import build
+    from tuner.spec import load_text, read_gains_file
+
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+        text = (run / "input.yaml").read_text()
+    except (OSError, ValueError):
+        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
+    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
+    problem = build(load_text(text, source=source))
+    values = {**problem.values, **read_gains_file(run / "gains.yaml", tuple(problem.values))}
+    return problem, values
+
+
+def _load_controller(args: argparse.Namespace):
+    """The problem and the controller to analyse: a run's, ``--gains`` on the spec's,
+    or the spec's own values when it tunes nothing (None otherwise)."""
+    from tuner.spec import read_gains_file
+
+    if Path(args.spec).is_dir():
+        problem, values = _load_run(Path(args.spec))
+    else:
+        problem = _load(args.spec)
+        values = dict(problem.values) if problem.space.dim == 0 else None
+    if args.gains:
+        values = {**problem.values, **read_gains_file(Path(args.gains), tuple(problem.values))}
+    return problem, values
+
+
+def _operating_point(problem, states: list[str] | None, scenario: str | None = None):
+    """``(x, plant)``: ``--scenario``'s initial state and plant, then ``--state`` overrides."""
+    from tuner.linear import operating_state
+
+    state, plant = {}, problem.plant
+    if scenario is not None:
+        names = [sc.name for sc in problem.spec.scenarios]
+        if scenario not in names:
+            raise SpecError("--scenario", f"unknown scenario; scenarios: {', '.join(names)}")
+        plant = problem.scenario_plant(names.index(scenario))
+        state = dict(problem.spec.scenarios[names.index(scenario)].x0)
+    for item in states or []:
+        name, _, value = item.partition("=")
+        try:
+            state[name] = float(value)
+        except ValueError:
+            raise SpecError("--state", f"expected NAME=VALUE, got {item!r}") from None
+    return operating_state(problem, state), plant
+
+
+def cmd_linearise(args: argparse.Namespace) -> int:
+    from tuner.linear_report import analyse, format_text, write
+
+    problem, values = _load_controller(args)
+    x, plant = _operating_point(problem, args.state, args.scenario)
+    data = analyse(problem, x, values, plant)
+    print(format_text(data), end="")
+    if args.out:
+        write(Path(args.out), data)
+        print(f"wrote {args.out}")
+    return EXIT_OK
+
+
+def cmd_baseline(args: argparse.Namespace) -> int:
+    from tuner.baselines.command import run
+    from tuner.records import new_run_dir
+
+    problem, values = _load_controller(args)
+    x, _ = _operating_point(problem, args.state)
+    out = Path(args.out) if args.out else new_run_dir(
+        Path("results"), f"{problem.spec.name}-{args.method}")
+    command = f"tuner baseline {args.spec} --method {args.method}"
+    ok = run(problem, args.method, values or dict(problem.values), x, out, command)
+    return EXIT_OK if ok else EXIT_NOT_MET
 
 
 def _print_constraints(outcome) -> None:
@@ -211,6 +280,12 @@ def _print_constraints(outcome) -> None:
 
 _SPEC = (("spec",), {"help": "YAML spec file"})
 _OUT = (("--out",), {"metavar": "DIR", "help": "run directory (default results/<name>-<time>)"})
+_GAINS = (("--gains",), {"metavar": "FILE", "help": "gains YAML (default: the run's, or the "
+                                                       "spec's start values)"})
+_STATE = (("--state",), {"action": "append", "metavar": "NAME=VALUE",
+                         "help": "operating state (default 0; repeat per state)"})
+_SCENARIO = (("--scenario",), {"metavar": "NAME", "help": "operate at this scenario's initial "
+                                                          "state and plant parameters"})
 _QUIET = (("--quiet",), {"action": "store_true", "help": "print only the result"})
 
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
@@ -231,6 +306,14 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         (("--format",), {"choices": ["fis"], "default": "fis", "help": "file format"}),
         (("--out",), {"metavar": "DIR", "help": "folder (default RUN/export)"})]),
     "check": (cmd_check, "ask whether any admissible input can meet each scenario", [_SPEC]),
+    "linearise": (cmd_linearise, "A, B, C, D at an operating point; with gains, closed-loop "
+                                 "poles, loop margins and stability", [
+        (("spec",), {"help": "YAML spec file or a run directory"}), _GAINS, _STATE, _SCENARIO,
+        (("--out",), {"metavar": "FILE", "help": "write the analysis as YAML (.json: JSON)"})]),
+    "baseline": (cmd_baseline, "design a baseline controller: zn | relay | convex | lqr", [
+        (("spec",), {"help": "YAML spec file or a run directory"}),
+        (("--method",), {"required": True, "choices": list(METHODS), "help": "baseline method"}),
+        _GAINS, _STATE, _OUT]),
     "validate": (cmd_validate, "load and check a spec without running it", [_SPEC]),
     "list": (cmd_list, "list plants, controllers, optimisers and metrics", []),
 }

@@ -45,7 +45,7 @@ from tuner.rollout import closed_loop
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
     "equilibrium", "linearise", "operating_state", "closed_loop_poles", "pid_transfer",
-    "mixing_matrix", "loop_transfers", "loop_margins", "frequency_grid", "check_stability", "variations_of",
+    "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "check_stability", "variations_of",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.
@@ -216,8 +216,10 @@ class Poles:
     @property
     def s(self) -> np.ndarray:
         """Equivalent continuous poles ``log(z) / dt``, 1/s (``-inf`` for ``z = 0``)."""
+        z = self.z.astype(complex)
+        deadbeat = np.abs(z) < 1e-12
         with np.errstate(divide="ignore"):
-            return np.log(self.z.astype(complex)) / self.dt
+            return np.where(deadbeat, -np.inf, np.log(np.where(deadbeat, 1.0, z)) / self.dt)
 
     @property
     def radius(self) -> float:
@@ -363,6 +365,28 @@ def mixing_matrix(problem: Problem, values: dict[str, float]) -> np.ndarray:
     return out
 
 
+def _sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
+    """The ZOH-sampled plant from the loops' outputs (through the mixing) to their measurements."""
+    import control
+
+    plant = control.sample_system(control.ss(lin.A, lin.B, lin.C, lin.D),
+                                  problem.controller.dt, method="zoh")
+    return plant * mixing_matrix(problem, values)
+
+
+def closed_loop_system(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
+    """The linear sampled closed loop of every PID loop (python-control ``StateSpace``).
+
+    Built from the transfer functions alone, it is an independent account of the
+    poles ``closed_loop_poles`` finds from the rollout's Jacobian.
+    """
+    import control
+
+    controllers = [control.ss(pid_transfer(loop, values)) for loop in _pid_loops(problem)]
+    return control.feedback(_sampled_plant(problem, values, lin), control.append(*controllers),
+                            sign=-1)
+
+
 def loop_transfers(problem: Problem, values: dict[str, float],
                    lin: Linearisation) -> list[tuple[Any, Any]]:
     """Per loop j: its controller ``C_j(z)`` and the plant it sees, ``G_j(z)``.
@@ -375,8 +399,7 @@ def loop_transfers(problem: Problem, values: dict[str, float],
 
     loops = _pid_loops(problem)
     dt = problem.controller.dt
-    plant = control.sample_system(control.ss(lin.A, lin.B, lin.C, lin.D), dt, method="zoh")
-    forward = plant * mixing_matrix(problem, values)
+    forward = _sampled_plant(problem, values, lin)
     controllers = [pid_transfer(loop, values) for loop in loops]
     out = []
     for j in range(len(loops)):

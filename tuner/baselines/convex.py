@@ -14,7 +14,10 @@ by its linearisation at the current design, ``Re(conj(n_k) (L - c)) >= r`` with
 ``n_k = (L_0 - c) / |L_0 - c|``, is a linear, convex *inner* approximation (the
 tangent half-plane lies outside the disk). Each round is a linear programme; the
 rounds improve ``ki`` monotonically, and since every design on the way keeps the
-curve off -1 on the grid, a stabilising start stays stabilising.
+curve off -1 on the grid, a stabilising start stays stabilising. The grid is
+finite and a gain leaving 0 changes how the curve closes at infinity, so each
+round is also checked on the whole linear closed loop (python-control poles) and
+halved until it keeps it stable.
 
 Here the loop is the discrete one the controller runs (``tuner.linear``:
 ZOH-sampled plant, ``phi_i = dt / (z - 1)``, ``phi_d = (z - 1) / ((tf + dt) z - tf)``)
@@ -24,26 +27,28 @@ loop's tunable gains are designed; ``kd`` with it if tunable. A loop whose integ
 gain is fixed maximises its proportional gain instead.
 
 Several loops: one SISO design at a time, in the spec's order, each with the
-other loops closed at their current gains (the earlier loops' new ones). Every
-step keeps the whole closed loop stable, by the same argument.
+other loops closed at their current gains (the earlier loops' new ones), so
+every step keeps the whole closed loop stable.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from tuner.baselines import Design
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import ConvexOptions
-from tuner.linear import closed_loop_poles, linearise, loop_transfers
+from tuner.linear import (UNIT_CIRCLE, closed_loop_poles, closed_loop_system, linearise,
+                          loop_transfers)
 from tuner.problem import Problem
 from tuner.values import Tunable
 
 __all__ = ["design", "design_loop", "frequencies"]
 
 _CONVERGED = 1e-7
+_HALVINGS = 20
 
 
 def frequencies(dt: float, points: int) -> np.ndarray:
@@ -58,10 +63,14 @@ def _basis(loop: Any, z: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def design_loop(problem: Problem, values: dict[str, float], info: LoopInfo, g: Any,
-                options: ConvexOptions) -> tuple[dict[str, float], str]:
+                options: ConvexOptions,
+                stable: Callable[[dict[str, float]], bool]) -> tuple[dict[str, float], str]:
     """The convex-concave design of one loop on its plant ``g`` (the others closed).
 
-    Returns the loop's new gains and a one-line account of the design.
+    ``stable(gains)`` says whether the whole linear closed loop is stable with the
+    loop's gains; a round that would lose stability (the Nyquist curve passing -1
+    between grid points, or through infinity when an integral gain leaves 0) is
+    halved until it keeps it. Returns the loop's new gains and a one-line account.
     """
     import cvxpy as cp
 
@@ -110,8 +119,10 @@ def design_loop(problem: Problem, values: dict[str, float], info: LoopInfo, g: A
         cp.Problem(objective, constraints).solve()
         if x.value is None:
             break
-        step = np.max(np.abs(x.value - theta) / np.maximum(1.0, np.abs(theta)))
-        theta = np.clip(x.value, low, high)
+        new = _stable_step(theta, np.clip(x.value, low, high), stable,
+                           [info.parameter(tn) for tn in tuned])
+        step = np.max(np.abs(new - theta) / np.maximum(1.0, np.abs(theta)))
+        theta = new
         if step < _CONVERGED and not phase_one:
             break
     gains = {info.parameter(tn): float(v) for tn, v in zip(tuned, theta)}
@@ -123,6 +134,16 @@ def design_loop(problem: Problem, values: dict[str, float], info: LoopInfo, g: A
         account += (f"; the bounds cannot be met within the gains' ranges (shortfall "
                     f"{left:.3g}, started at {start_shortfall:.3g})")
     return gains, account
+
+
+def _stable_step(old: np.ndarray, new: np.ndarray, stable: Callable[[dict[str, float]], bool],
+                 names: list[str]) -> np.ndarray:
+    """``new``, or the first of the halved steps from ``old`` that keeps the loop stable."""
+    for _ in range(_HALVINGS):
+        if stable(dict(zip(names, new))):
+            return new
+        new = old + 0.5 * (new - old)
+    return old
 
 
 def _peak(curve: np.ndarray, which: int) -> float:
@@ -143,9 +164,13 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
     options = problem.spec.baselines.convex
     gains = dict(values)
     lines, data = [], {}
+    def stable(changes: dict[str, float]) -> bool:
+        poles = closed_loop_system(problem, {**gains, **changes}, lin).poles()
+        return bool(np.all(np.abs(poles) <= 1.0 + UNIT_CIRCLE))
+
     for info in loop_infos(problem, gains):
         _, g = loop_transfers(problem, gains, lin)[info.index]
-        new, account = design_loop(problem, gains, info, g, options)
+        new, account = design_loop(problem, gains, info, g, options, stable)
         gains.update(new)
         lines.append(f"{info.name}: {account}")
         data[info.name] = {"gains": new, "account": account}
