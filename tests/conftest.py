@@ -17,15 +17,18 @@ from tuner.ops import Ops
 
 @dataclass(frozen=True)
 class ThirdOrder:
-    """Three first-order lags in series, y = x3 = u / (s + 1)^3, plus a constant load.
+    """Three first-order lags in series, y = gain u / (s + 1)^3, plus a constant load.
 
     Parameters
     ----------
+    gain : float
+        Static gain, 1 per input unit.
     load : float
         Constant input the actuator must cancel (input units), so the equilibrium
         input is ``x1 + load``, not 0.
     """
 
+    gain: float = 1.0
     load: float = 0.0
 
     state_names: ClassVar[tuple[str, ...]] = ("x1", "x2", "y")
@@ -39,7 +42,7 @@ class ThirdOrder:
     def dynamics(self, x: Any, u: Any, d: Any, ops: Ops) -> Any:
         x1, x2, y = ops.unpack(x)
         (v,), (w,) = ops.unpack(u), ops.unpack(d)
-        return ops.pack([-x1 + v + w - self.load, -x2 + x1, -y + x2])
+        return ops.pack([-x1 + self.gain * (v + w - self.load), -x2 + x1, -y + x2])
 
     def failed(self, x: np.ndarray) -> np.ndarray:
         return ~np.all(np.isfinite(x), axis=-1) | (np.abs(x[..., 2]) >= 1e6)

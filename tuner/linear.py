@@ -45,7 +45,7 @@ from tuner.rollout import closed_loop
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
     "equilibrium", "linearise", "operating_state", "closed_loop_poles", "pid_transfer",
-    "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "check_stability", "variations_of",
+    "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.
@@ -448,25 +448,35 @@ class LoopMargins:
     open_loop_unstable: int
 
 
-def frequency_grid(dt: float, points: int = 2000) -> np.ndarray:
+def frequency_grid(dt: float, points: int = 5000) -> np.ndarray:
     """Frequencies from 1e-4 rad/s up to just below the Nyquist frequency pi/dt, rad/s."""
     return np.logspace(-4, np.log10(0.999 * np.pi / dt), points)
+
+
+def frequency_data(system: Any) -> Any:
+    """The discrete SISO ``system``'s response on ``frequency_grid`` (python-control ``FRD``).
+
+    Evaluated from the state-space form: python-control's own margins of a discrete
+    system go through its transfer-function polynomials, whose coefficients lose
+    their precision when the poles crowd near z = 1 at short sample times.
+    """
+    import control
+
+    omega = frequency_grid(system.dt)
+    response = np.asarray(control.ss(system)(np.exp(1j * omega * system.dt))).reshape(-1)
+    return control.frd(response, omega, smooth=True)
 
 
 def loop_margins(problem: Problem, values: dict[str, float],
                  lin: Linearisation) -> list[LoopMargins]:
     """Gain, phase and disk margins of every PID loop (python-control)."""
-    import warnings
-
     import control
 
     out = []
     omega = frequency_grid(problem.controller.dt)
     for loop, (c, g) in zip(problem.controller.loops, loop_transfers(problem, values, lin)):
-        transfer = c * g
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # python-control's 'frd' fallback note
-            gm, pm, _, wpc, wgc, _ = control.stability_margins(transfer)
+        transfer = control.ss(c) * g
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(frequency_data(transfer))
         disk, disk_gain_db, disk_phase = control.disk_margins(transfer, omega)
         unstable = int(np.sum(np.abs(transfer.poles()) > 1.0 + UNIT_CIRCLE))
         out.append(LoopMargins(loop.name, float(gm), float(pm), float(wpc), float(wgc),

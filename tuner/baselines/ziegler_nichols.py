@@ -27,7 +27,6 @@ and is reported in one line; so is a loop whose phase never reaches -180 deg.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +34,7 @@ import numpy as np
 
 from tuner.baselines import Design
 from tuner.baselines.loop_info import LoopInfo, loop_infos
-from tuner.linear import UNIT_CIRCLE, linearise, loop_transfers
+from tuner.linear import UNIT_CIRCLE, frequency_data, linearise, loop_transfers
 from tuner.problem import Problem
 
 __all__ = ["Ultimate", "ultimate", "zn_gains", "design"]
@@ -62,13 +61,11 @@ def ultimate(g: Any, sign: float) -> Ultimate:
     outside = poles[np.abs(poles) > 1.0 + UNIT_CIRCLE]
     if outside.size:
         fastest = np.max(np.log(outside.astype(complex)).real) / g.dt
-        return Ultimate(None, None, f"unstable without it ({outside.size} open-loop poles "
-                                    f"outside the unit circle, fastest s = +{fastest:.3g}/s): "
+        return Ultimate(None, None, f"unstable without it (open-loop poles outside the unit "
+                                    f"circle: {outside.size}, fastest s = +{fastest:.3g}/s): "
                                     "proportional gain must stabilise this loop, so it has "
                                     "no ultimate gain to find")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # python-control's 'frd' fallback note
-        gm, _, _, wpc, _, _ = control.stability_margins(sign * g, returnall=True)
+    gm, _, _, wpc, _, _ = control.stability_margins(frequency_data(sign * g), returnall=True)
     gm, wpc = np.atleast_1d(gm), np.atleast_1d(wpc)
     keep = np.isfinite(gm) & (gm > 0) & (wpc > 0)
     if not keep.any():
