@@ -59,6 +59,13 @@ optimiser:
   name: cmaes
   budget: 3000
   options: {popsize: 64}
+baselines:                  # settings of `tuner baseline` (see README, Baselines)
+  lqr:
+    # the quadratic counterpart of the cost above: ISE of x and theta plus 0.001 x the
+    # effort of each motor; delta is weighed only so that the uncontrolled heading is a
+    # mode LQR must settle (from these scenarios' start it adds nothing to the bound)
+    Q: {x: 1, theta: 1, delta: 1}
+    R: {VL: 0.001, VR: 0.001}
 baseline:
   gains: gains/nasir2013_paper.yaml
   label: paper (Ziegler-Nichols)

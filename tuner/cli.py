@@ -127,6 +127,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     problem = _load(args.spec)
+    if args.start:
+        problem = _start_from(problem, Path(args.start))
     spec = problem.spec
     seed = spec.seed if args.seed is None else args.seed
     budget = spec.optimiser.budget if args.budget is None else args.budget
@@ -169,6 +171,20 @@ def cmd_tune(args: argparse.Namespace) -> int:
           f"{'meets every constraint' if tuned.feasible else 'does NOT meet the spec'}; "
           f"records in {out}")
     return EXIT_OK if tuned.feasible else EXIT_NOT_MET
+
+
+def _start_from(problem, path: Path):
+    """The problem with its search starting from a gains file (e.g. a baseline's)."""
+    import dataclasses
+
+    from tuner.spec import read_gains_file
+
+    gains = read_gains_file(path, tuple(problem.values))
+    for p in problem.space.parameters:
+        if p.name in gains and not p.low <= gains[p.name] <= p.high:
+            raise SpecError(f"{path}: {p.name}", f"{gains[p.name]:g} is outside its bounds "
+                                                 f"[{p.low:g}, {p.high:g}]")
+    return dataclasses.replace(problem, space=problem.space.starting_at(gains))
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -294,6 +310,8 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         (("--budget",), {"type": int, "metavar": "N", "help": "simulations (candidates)"}),
         (("--seed",), {"type": int, "metavar": "S", "help": "random seed (default: the spec's)"}),
         (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead"}),
+        (("--start",), {"metavar": "GAINS", "help": "start the search from a gains file "
+                                                    "(e.g. a baseline's)"}),
         _OUT,
         (("--force",), {"action": "store_true", "help": "tune even if the check says infeasible"}),
         (("--skip-check",), {"action": "store_true", "help": "do not run the feasibility check"}),

@@ -99,7 +99,7 @@ def write_traces(path: Path, t: np.ndarray, columns: dict[str, np.ndarray]) -> N
 def package_versions() -> dict[str, str]:
     """Versions of Python and of the packages a result depends on."""
     out = {"python": platform.python_version()}
-    for name in ("tuner", "numpy", "scipy", "casadi", "cma", "PyYAML"):
+    for name in ("tuner", "numpy", "scipy", "casadi", "cma", "PyYAML", "control", "cvxpy"):
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:

@@ -7,6 +7,7 @@ searches magnitudes evenly (bounds of one sign).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,11 @@ class Space:
     def steps(self) -> np.ndarray:
         """``(dim,)`` relative initial step of each parameter."""
         return np.array([p.step for p in self.parameters])
+
+    def starting_at(self, values: dict[str, float]) -> "Space":
+        """The same space with the search starting from ``values`` where they name a parameter."""
+        return Space(tuple(dataclasses.replace(p, initial=float(values[p.name]))
+                           if p.name in values else p for p in self.parameters))
 
     def start(self) -> np.ndarray:
         """The unit vector of the initial values (the middle where none is given)."""
