@@ -78,6 +78,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         "plants": plants.describe(),
         "controllers (loop types)": LOOP_TYPES,
         "optimisers": optimisers.describe(),
+        "baselines (tuner baseline --method)": {name: text for name, (_, text) in METHODS.items()},
         "metrics": {name: f"[{info.unit}] {info.description}" for name, info in METRICS.items()},
     }
     for title, entries in sections.items():
@@ -238,31 +239,21 @@ def _load_controller(args: argparse.Namespace):
     return problem, values
 
 
-def _operating_point(problem, states: list[str] | None, scenario: str | None = None):
-    """``(x, plant)``: ``--scenario``'s initial state and plant, then ``--state`` overrides."""
-    from tuner.linear import operating_state
-
-    state, plant = {}, problem.plant
-    if scenario is not None:
-        names = [sc.name for sc in problem.spec.scenarios]
-        if scenario not in names:
-            raise SpecError("--scenario", f"unknown scenario; scenarios: {', '.join(names)}")
-        plant = problem.scenario_plant(names.index(scenario))
-        state = dict(problem.spec.scenarios[names.index(scenario)].x0)
-    for item in states or []:
-        name, _, value = item.partition("=")
-        try:
-            state[name] = float(value)
-        except ValueError:
-            raise SpecError("--state", f"expected NAME=VALUE, got {item!r}") from None
-    return operating_state(problem, state), plant
+def _assignment(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` from the command line."""
+    name, _, value = text.partition("=")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from None
 
 
 def cmd_linearise(args: argparse.Namespace) -> int:
+    from tuner.linear import operating_point
     from tuner.linear_report import analyse, format_text, write
 
     problem, values = _load_controller(args)
-    x, plant = _operating_point(problem, args.state, args.scenario)
+    x, plant = operating_point(problem, dict(args.state or []), args.scenario)
     data = analyse(problem, x, values, plant)
     print(format_text(data), end="")
     if args.out:
@@ -273,10 +264,11 @@ def cmd_linearise(args: argparse.Namespace) -> int:
 
 def cmd_baseline(args: argparse.Namespace) -> int:
     from tuner.baselines.command import run
+    from tuner.linear import operating_state
     from tuner.records import new_run_dir
 
     problem, values = _load_controller(args)
-    x, _ = _operating_point(problem, args.state)
+    x = operating_state(problem, dict(args.state or []))
     out = Path(args.out) if args.out else new_run_dir(
         Path("results"), f"{problem.spec.name}-{args.method}")
     command = f"tuner baseline {args.spec} --method {args.method}"
@@ -298,7 +290,7 @@ _SPEC = (("spec",), {"help": "YAML spec file"})
 _OUT = (("--out",), {"metavar": "DIR", "help": "run directory (default results/<name>-<time>)"})
 _GAINS = (("--gains",), {"metavar": "FILE", "help": "gains YAML (default: the run's, or the "
                                                        "spec's start values)"})
-_STATE = (("--state",), {"action": "append", "metavar": "NAME=VALUE",
+_STATE = (("--state",), {"action": "append", "type": _assignment, "metavar": "NAME=VALUE",
                          "help": "operating state (default 0; repeat per state)"})
 _SCENARIO = (("--scenario",), {"metavar": "NAME", "help": "operate at this scenario's initial "
                                                           "state and plant parameters"})

@@ -44,7 +44,7 @@ from tuner.rollout import closed_loop
 
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
-    "equilibrium", "linearise", "operating_state", "closed_loop_poles", "pid_transfer",
+    "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles", "pid_transfer",
     "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
 ]
 
@@ -174,6 +174,20 @@ def operating_state(problem: Problem, state: dict[str, float] | None = None) -> 
         if name not in names:
             raise SpecError("--state", f"unknown state {name!r}; states: {', '.join(names)}")
     return np.array([float(state.get(name, 0.0)) for name in names])
+
+
+def operating_point(problem: Problem, state: dict[str, float],
+                    scenario: str | None = None) -> tuple[np.ndarray, Any]:
+    """``(x, plant)``: a scenario's initial state and plant (default: 0 and the nominal
+    plant), with the states in ``state`` (state units) set on top."""
+    plant, start = problem.plant, {}
+    if scenario is not None:
+        names = [sc.name for sc in problem.spec.scenarios]
+        if scenario not in names:
+            raise SpecError("--scenario", f"unknown scenario; scenarios: {', '.join(names)}")
+        plant = problem.scenario_plant(names.index(scenario))
+        start = dict(problem.spec.scenarios[names.index(scenario)].x0)
+    return operating_state(problem, {**start, **state}), plant
 
 
 def linearise(problem: Problem, x: np.ndarray, plant: Any | None = None) -> Linearisation:
