@@ -256,3 +256,13 @@ def test_tune_rejects_a_start_outside_the_bounds(third_order, tmp_path: Path,
     start.write_text("gains: {out.kp: 20}\n")
     assert main(["tune", str(path), "--start", str(start), "--skip-check"]) == 2
     assert "out.kp: 20 is outside its bounds [0, 10]" in capsys.readouterr().err
+
+
+def test_fuzzy_loops_get_the_open_loop_and_a_clear_refusal(capsys: pytest.CaptureFixture) -> None:
+    spec, gains = ROOT / "configs" / "nasir2013_flc.yaml", \
+        ROOT / "configs" / "gains" / "nasir2013_flc_baseline.yaml"
+    assert main(["linearise", str(spec), "--gains", str(gains)]) == 0
+    printed = capsys.readouterr().out
+    assert "open-loop eigenvalues" in printed and "need PID loops" in printed
+    assert main(["baseline", str(spec), "--method", "zn"]) == 2
+    assert "controller.loops[0]: this needs PID loops" in capsys.readouterr().err

@@ -45,7 +45,7 @@ from tuner.rollout import closed_loop
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
     "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles", "pid_transfer",
-    "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
+    "pid_loops", "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.
@@ -358,11 +358,12 @@ def pid_transfer(loop: PIDLoop, values: dict[str, float]) -> Any:
             + control.tf([kd, -kd], [tf + dt, -tf], dt))
 
 
-def _pid_loops(problem: Problem) -> tuple[PIDLoop, ...]:
+def pid_loops(problem: Problem) -> tuple[PIDLoop, ...]:
+    """The controller's loops, checked to be PID loops (SpecError naming the first that is not)."""
     for j, loop in enumerate(problem.controller.loops):
         if not isinstance(loop, PIDLoop):
-            raise SpecError(f"controller.loops[{j}]", "loop transfer functions need PID "
-                                                      "loops (a fuzzy loop is nonlinear)")
+            raise SpecError(f"controller.loops[{j}]", "this needs PID loops (a fuzzy loop is "
+                                                      "nonlinear and has no transfer function)")
     return problem.controller.loops
 
 
@@ -396,7 +397,7 @@ def closed_loop_system(problem: Problem, values: dict[str, float], lin: Linearis
     """
     import control
 
-    controllers = [control.ss(pid_transfer(loop, values)) for loop in _pid_loops(problem)]
+    controllers = [control.ss(pid_transfer(loop, values)) for loop in pid_loops(problem)]
     return control.feedback(_sampled_plant(problem, values, lin), control.append(*controllers),
                             sign=-1)
 
@@ -411,7 +412,7 @@ def loop_transfers(problem: Problem, values: dict[str, float],
     """
     import control
 
-    loops = _pid_loops(problem)
+    loops = pid_loops(problem)
     dt = problem.controller.dt
     forward = _sampled_plant(problem, values, lin)
     controllers = [pid_transfer(loop, values) for loop in loops]

@@ -47,14 +47,17 @@ def analyse(problem: Problem, x: np.ndarray, values: dict[str, float] | None,
     }
     if values is None:
         return out
+    if not all(isinstance(loop, PIDLoop) for loop in problem.controller.loops):
+        out["closed_loop_note"] = ("closed-loop poles and margins need PID loops: fuzzy loops "
+                                   "have no CasADi form yet")
+        return out
     poles = closed_loop_poles(problem, values, lin.x, plant)
     out["closed_loop"] = {
         "verdict": poles.verdict, "max_abs_z": poles.radius, "dt": poles.dt,
         "poles": [{"z": [float(z.real), float(z.imag)], "s": [float(s.real), float(s.imag)],
                    "state": name} for z, s, name in zip(poles.z, poles.s, poles.states)]}
-    if all(isinstance(loop, PIDLoop) for loop in problem.controller.loops):
-        out["margins"] = {m.loop: {k: v for k, v in vars(m).items() if k != "loop"}
-                          for m in loop_margins(problem, values, lin)}
+    out["margins"] = {m.loop: {k: v for k, v in vars(m).items() if k != "loop"}
+                      for m in loop_margins(problem, values, lin)}
     out["stability"] = check_stability(problem, values, x=lin.x).lines()
     outcome = evaluate_outcome(problem, values, "analysed")
     summary = outcome.summary()
@@ -100,6 +103,8 @@ def format_text(data: dict[str, Any]) -> str:
     lines += _matrix("D", data["D"], data["outputs"], inputs)
     lines.append("open-loop eigenvalues (1/s): "
                  + ", ".join(_format_complex(e) for e in data["eigenvalues"]))
+    if "closed_loop_note" in data:
+        lines.append(data["closed_loop_note"])
     if "closed_loop" not in data:
         return "\n".join(lines) + "\n"
     loop = data["closed_loop"]
@@ -109,7 +114,7 @@ def format_text(data: dict[str, Any]) -> str:
     for pole in loop["poles"]:
         lines.append(f"  {_format_complex(pole['z']):>26} {_format_complex(pole['s']):>28}  "
                      f"{pole['state']}")
-    for name, m in data.get("margins", {}).items():
+    for name, m in data["margins"].items():
         lines.append(
             f"loop {name} (broken at its output, the others closed): gain margin "
             f"{m['gain_margin']:.4g} at {m['phase_crossover']:.4g} rad/s, phase margin "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tuner.linear import pid_loops
 from tuner.problem import Problem
 
 __all__ = ["LoopInfo", "loop_infos"]
@@ -36,7 +37,8 @@ class LoopInfo:
 
 
 def loop_infos(problem: Problem, values: dict[str, float]) -> list[LoopInfo]:
-    """Every loop of the spec, in order (the caller checks that they are PID loops)."""
+    """Every loop of the spec, in order (SpecError if one is not a PID loop)."""
+    pid_loops(problem)
     out = []
     for j, spec in enumerate(problem.spec.controller.loops):
         terms = tuple(t for t in ("kp", "ki", "kd")
