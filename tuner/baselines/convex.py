@@ -40,20 +40,15 @@ import numpy as np
 from tuner.baselines import Design
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import ConvexOptions
-from tuner.linear import (UNIT_CIRCLE, closed_loop_poles, closed_loop_system, linearise,
-                          loop_transfers)
+from tuner.linear import (UNIT_CIRCLE, closed_loop_poles, closed_loop_system, frequency_grid,
+                          linearise, loop_transfers)
 from tuner.problem import Problem
 from tuner.values import Tunable
 
-__all__ = ["design", "design_loop", "frequencies"]
+__all__ = ["design", "design_loop"]
 
 _CONVERGED = 1e-7
 _HALVINGS = 20
-
-
-def frequencies(dt: float, points: int) -> np.ndarray:
-    """The design grid: ``points`` frequencies from 1e-3 rad/s to 0.99 pi/dt, rad/s."""
-    return np.logspace(-3, np.log10(0.99 * np.pi / dt), points)
 
 
 def _basis(loop: Any, z: np.ndarray) -> dict[str, np.ndarray]:
@@ -79,7 +74,7 @@ def design_loop(problem: Problem, values: dict[str, float], info: LoopInfo, g: A
     tuned = [t for t in info.terms if isinstance(declared[t], Tunable)]
     if not tuned:
         return {}, "no tunable gain"
-    w = frequencies(problem.controller.dt, options.points)
+    w = frequency_grid(problem.controller.dt, options.points)
     z = np.exp(1j * w * problem.controller.dt)
     response = np.asarray(g(z)).reshape(-1)
     basis = _basis(loop, z)
