@@ -182,3 +182,15 @@ def test_stability_defaults_to_the_scenarios_parameter_overrides(third_order) ->
     check = check_stability(problem, dict(problem.values))
     assert [params for params, _ in check.variants] == [{}, {"gain": 2.5}]
     assert not check.stable
+
+
+def test_a_jordan_block_on_the_unit_circle_counts_as_growing() -> None:
+    from tuner.linear import Poles, _defective
+
+    jordan = np.array([[1.0, 0.01], [0.0, 1.0]])      # a double integrator, sampled
+    held = np.eye(2)                                   # two states that just hold
+    for jac, grows in ((jordan, True), (held, False)):
+        eig = np.linalg.eigvals(jac)
+        poles = Poles(eig, 0.01, ("a", "b"), _defective(jac, eig))
+        assert poles.stable != grows
+        assert poles.verdict == ("unstable" if grows else "marginal")
