@@ -258,7 +258,9 @@ def test_tune_rejects_a_start_outside_the_bounds(third_order, tmp_path: Path,
     assert "out.kp: 20 is outside its bounds [0, 10]" in capsys.readouterr().err
 
 
-def test_fuzzy_loops_get_the_open_loop_and_a_clear_refusal(capsys: pytest.CaptureFixture) -> None:
+def test_fuzzy_loops_get_the_open_loop_and_a_clear_refusal(tmp_path: Path, monkeypatch,
+                                                           capsys: pytest.CaptureFixture) -> None:
+    monkeypatch.chdir(tmp_path)      # a refused baseline must not leave a results folder
     spec, gains = ROOT / "configs" / "nasir2013_flc.yaml", \
         ROOT / "configs" / "gains" / "nasir2013_flc_baseline.yaml"
     assert main(["linearise", str(spec), "--gains", str(gains)]) == 0
@@ -266,3 +268,4 @@ def test_fuzzy_loops_get_the_open_loop_and_a_clear_refusal(capsys: pytest.Captur
     assert "open-loop eigenvalues" in printed and "need PID loops" in printed
     assert main(["baseline", str(spec), "--method", "zn"]) == 2
     assert "controller.loops[0]: this needs PID loops" in capsys.readouterr().err
+    assert not (tmp_path / "results").exists()

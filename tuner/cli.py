@@ -265,12 +265,10 @@ def cmd_linearise(args: argparse.Namespace) -> int:
 def cmd_baseline(args: argparse.Namespace) -> int:
     from tuner.baselines.command import run
     from tuner.linear import operating_state
-    from tuner.records import new_run_dir
 
     problem, values = _load_controller(args)
     x = operating_state(problem, dict(args.state or []))
-    out = Path(args.out) if args.out else new_run_dir(
-        Path("results"), f"{problem.spec.name}-{args.method}")
+    out = Path(args.out) if args.out else None
     command = f"tuner baseline {args.spec} --method {args.method}"
     ok = run(problem, args.method, values or dict(problem.values), x, out, command)
     return EXIT_OK if ok else EXIT_NOT_MET

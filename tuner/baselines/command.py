@@ -16,20 +16,22 @@ import numpy as np
 from tuner.baselines import METHODS, design
 from tuner.linear import check_stability
 from tuner.problem import Problem
-from tuner.records import write_gains, write_json
+from tuner.records import new_run_dir, write_gains, write_json
 from tuner.tune import SIGN_CONVENTION
 
 __all__ = ["run"]
 
 
 def run(problem: Problem, method: str, values: dict[str, float], x: np.ndarray,
-        out: Path, command: str) -> bool:
+        out: Path | None, command: str) -> bool:
     """Run ``method`` from ``values`` at operating state ``x``, print and write to ``out``.
 
-    Returns whether the design is complete (every loop designed) and, for a
-    gains design, stable on the linearisation.
+    ``out`` None makes ``results/<spec>-<method>-<time>`` once there is something
+    to write. Returns whether the design is complete (every loop designed) and,
+    for a gains design, stable on the linearisation.
     """
     found = design(method, problem, values, x)
+    out = out or new_run_dir(Path("results"), f"{problem.spec.name}-{method}")
     print(f"{method}: {METHODS[method][1]}")
     for line in found.lines:
         print(f"  {line}")
