@@ -1,4 +1,5 @@
-"""Command line: ``tuner tune | evaluate | report | compare | export | check | validate | list``.
+"""Command line: ``tuner tune | evaluate | report | compare | export | check | linearise |
+baseline | validate | list``.
 
 Exit status: 0 success (the spec is met), 1 the spec is not met (or is infeasible),
 2 bad input, reported as one line ``path: message`` on stderr.
@@ -12,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+from tuner.baselines import METHODS
 from tuner.errors import SpecError
 
 __all__ = ["main"]
@@ -77,6 +79,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         "plants": plants.describe(),
         "controllers (loop types)": LOOP_TYPES,
         "optimisers": optimisers.describe(),
+        "baselines (tuner baseline --method)": {name: text for name, (_, text) in METHODS.items()},
         "metrics": {name: f"[{info.unit}] {info.description}" for name, info in METRICS.items()},
     }
     for title, entries in sections.items():
@@ -126,6 +129,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     problem = _load(args.spec)
+    if args.start:
+        problem = _start_from(problem, Path(args.start))
     spec = problem.spec
     seed = spec.seed if args.seed is None else args.seed
     budget = spec.optimiser.budget if args.budget is None else args.budget
@@ -170,24 +175,27 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return EXIT_OK if tuned.feasible else EXIT_NOT_MET
 
 
-def cmd_export(args: argparse.Namespace) -> int:
-    import json
+def _start_from(problem, path: Path):
+    """The problem with its search starting from a gains file (e.g. a baseline's)."""
+    import dataclasses
 
+    from tuner.spec import read_gains_file
+
+    gains = read_gains_file(path, tuple(problem.values))
+    for p in problem.space.parameters:
+        if p.name in gains and not p.low <= gains[p.name] <= p.high:
+            raise SpecError(f"{path}: {p.name}", f"{gains[p.name]:g} is outside its bounds "
+                                                 f"[{p.low:g}, {p.high:g}]")
+    return dataclasses.replace(problem, space=problem.space.starting_at(gains))
+
+
+def cmd_export(args: argparse.Namespace) -> int:
     from tuner.controllers.fuzzy_loop import FuzzyLoop
     from tuner.fis import write_fis
-    from tuner.problem import build
     from tuner.records import write_text
-    from tuner.spec import load_text, read_gains_file
 
     run = Path(args.run)
-    try:
-        summary = json.loads((run / "summary.json").read_text())
-        text = (run / "input.yaml").read_text()
-    except (OSError, ValueError):
-        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
-    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
-    problem = build(load_text(text, source=source))
-    values = {**problem.values, **read_gains_file(run / "gains.yaml", tuple(problem.values))}
+    problem, values = _load_run(run)
     loops = [loop for loop in problem.controller.loops if isinstance(loop, FuzzyLoop)]
     if not loops:
         raise SpecError(str(run), "the run's controller has no fuzzy loop to export")
@@ -216,6 +224,74 @@ def _write_report(runs: list[Path], out: Path) -> int:
     return EXIT_OK
 
 
+def _load_run(run: Path):
+    """A run directory's problem (from its input.yaml) and its tuned values."""
+    import json
+
+    from tuner.problem import build
+    from tuner.spec import load_text, read_gains_file
+
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+        text = (run / "input.yaml").read_text()
+    except (OSError, ValueError):
+        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
+    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
+    problem = build(load_text(text, source=source))
+    values = {**problem.values, **read_gains_file(run / "gains.yaml", tuple(problem.values))}
+    return problem, values
+
+
+def _load_controller(args: argparse.Namespace):
+    """The problem and the controller to analyse: a run's, ``--gains`` on the spec's,
+    or the spec's own values when it tunes nothing (None otherwise)."""
+    from tuner.spec import read_gains_file
+
+    if Path(args.spec).is_dir():
+        problem, values = _load_run(Path(args.spec))
+    else:
+        problem = _load(args.spec)
+        values = dict(problem.values) if problem.space.dim == 0 else None
+    if args.gains:
+        values = {**problem.values, **read_gains_file(Path(args.gains), tuple(problem.values))}
+    return problem, values
+
+
+def _assignment(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` from the command line."""
+    name, _, value = text.partition("=")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from None
+
+
+def cmd_linearise(args: argparse.Namespace) -> int:
+    from tuner.linear import operating_point
+    from tuner.linear_report import analyse, format_text, write
+
+    problem, values = _load_controller(args)
+    x, plant = operating_point(problem, dict(args.state or []), args.scenario)
+    data = analyse(problem, x, values, plant)
+    print(format_text(data), end="")
+    if args.out:
+        write(Path(args.out), data)
+        print(f"wrote {args.out}")
+    return EXIT_OK
+
+
+def cmd_baseline(args: argparse.Namespace) -> int:
+    from tuner.baselines.command import run
+    from tuner.linear import operating_state
+
+    problem, values = _load_controller(args)
+    x = operating_state(problem, dict(args.state or []))
+    out = Path(args.out) if args.out else None
+    command = f"tuner baseline {args.spec} --method {args.method}"
+    ok = run(problem, args.method, values or dict(problem.values), x, out, command)
+    return EXIT_OK if ok else EXIT_NOT_MET
+
+
 def _print_constraints(outcome) -> None:
     a = outcome.assessment
     from tuner.report import format_value
@@ -228,6 +304,12 @@ def _print_constraints(outcome) -> None:
 
 _SPEC = (("spec",), {"help": "YAML spec file"})
 _OUT = (("--out",), {"metavar": "DIR", "help": "run directory (default results/<name>-<time>)"})
+_GAINS = (("--gains",), {"metavar": "FILE", "help": "gains YAML (default: the run's, or the "
+                                                       "spec's start values)"})
+_STATE = (("--state",), {"action": "append", "type": _assignment, "metavar": "NAME=VALUE",
+                         "help": "operating state (default 0; repeat per state)"})
+_SCENARIO = (("--scenario",), {"metavar": "NAME", "help": "operate at this scenario's initial "
+                                                          "state and plant parameters"})
 _QUIET = (("--quiet",), {"action": "store_true", "help": "print only the result"})
 
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
@@ -236,6 +318,8 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         (("--budget",), {"type": int, "metavar": "N", "help": "simulations (candidates)"}),
         (("--seed",), {"type": int, "metavar": "S", "help": "random seed (default: the spec's)"}),
         (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead"}),
+        (("--start",), {"metavar": "GAINS", "help": "start the search from a gains file "
+                                                    "(e.g. a baseline's)"}),
         _OUT,
         (("--force",), {"action": "store_true", "help": "tune even if the check says infeasible"}),
         (("--skip-check",), {"action": "store_true", "help": "do not run the feasibility check"}),
@@ -254,6 +338,14 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         (("runs",), {"nargs": "+", "metavar": "RUN", "help": "run directories"}),
         (("--out",), {"required": True, "metavar": "DIR", "help": "folder for the report"})]),
     "check": (cmd_check, "ask whether any admissible input can meet each scenario", [_SPEC]),
+    "linearise": (cmd_linearise, "A, B, C, D at an operating point; with gains, closed-loop "
+                                 "poles, loop margins and stability", [
+        (("spec",), {"help": "YAML spec file or a run directory"}), _GAINS, _STATE, _SCENARIO,
+        (("--out",), {"metavar": "FILE", "help": "write the analysis as YAML (.json: JSON)"})]),
+    "baseline": (cmd_baseline, "design a baseline controller: zn | relay | convex | lqr", [
+        (("spec",), {"help": "YAML spec file or a run directory"}),
+        (("--method",), {"required": True, "choices": list(METHODS), "help": "baseline method"}),
+        _GAINS, _STATE, _OUT]),
     "validate": (cmd_validate, "load and check a spec without running it", [_SPEC]),
     "list": (cmd_list, "list plants, controllers, optimisers and metrics", []),
 }
