@@ -159,7 +159,7 @@ def _limits(ax: Any, ch: dict) -> list[np.ndarray]:
     low, high = ch["limits"]
     drawn = []
     for value in (low, high):
-        if np.isfinite(value):
+        if value is not None:  # records write an absent (infinite) limit as null
             ax.axhline(value, **_LIMIT_STYLE)
             drawn.append(np.array([value]))
     return drawn
