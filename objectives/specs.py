@@ -49,11 +49,11 @@ class Channel:
     scenario
         Scenario name.
     signal
-        Signal name (a state or an input of the plant).
+        Signal name (an output or an input of the plant).
     rows
         ``slice`` of the trace rows that belong to the scenario (one per candidate).
     column
-        Index into the trace's states (``kind == "response"``) or inputs.
+        Index into the trace's outputs (``kind == "response"``) or inputs.
     kind
         ``"response"`` or ``"input"``.
     reference
@@ -87,7 +87,7 @@ class Channel:
             u = trace.u[self.rows, self.window, self.column]
             return info.function(t, u, low=self.limits[0], high=self.limits[1],
                                  dt_hold=dt_hold)
-        y = trace.x[self.rows, self.window, self.column]
+        y = trace.outputs[self.rows, self.window, self.column]
         if self.reference is None:
             r = np.zeros_like(y)
         else:

@@ -2,7 +2,8 @@
 
 A plant is a frozen dataclass of physical parameters with ``state_names``,
 ``input_names``, ``disturbance_names`` (and their ``*_units``), ``state_limits``,
-``dynamics(x, u, d, ops)`` written once against ``tuner.ops`` and ``failed(x)``.
+``dynamics(x, u, d, ops)`` written once against ``tuner.ops`` and ``failed(x)``;
+``plants.contract`` states the contract in full and checks it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ __all__ = ["PLANTS", "plant_class", "parameter_names", "describe"]
 PLANTS: dict[str, str] = {
     "balancing-robot": "plants.balancing_robot:BalancingRobot",
     "balancing-robot-printed": "plants.balancing_robot:BalancingRobotPrinted",
+    "linear": "plants.linear:LinearPlant",
 }
 
 

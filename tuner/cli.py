@@ -61,7 +61,7 @@ def _say(args: argparse.Namespace, text: str) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     problem = _load(args.spec)
     s = problem.spec
-    print(f"ok: {s.name}: plant {s.plant.id}, {len(s.controller.loops)} loops, "
+    print(f"ok: {s.name}: plant {s.plant.name}, {len(s.controller.loops)} loops, "
           f"{problem.space.dim} tunable parameters, {len(s.scenarios)} scenarios, "
           f"{len(problem.constraints)} constraints")
     return EXIT_OK

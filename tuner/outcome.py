@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from objectives.specs import Assessment
+from plants.contract import output_names
 from tuner.problem import REPORT_METRICS, Problem
 from tuner.records import write_traces
 from tuner.simulate import Trace
@@ -73,7 +74,8 @@ class Outcome:
                 "metrics": metrics, "constraints": constraints}
 
     def write_traces(self, folder: Path, tag: str) -> list[Path]:
-        """One CSV per scenario: time, every state, every input, every reference."""
+        """One CSV per scenario: time, every state, every input, every output the plant
+        defines apart from its states, every reference."""
         problem = self.problem
         paths = []
         k = self.trace.x.shape[0] // problem.n_scenarios
@@ -86,6 +88,9 @@ class Outcome:
                        for i, name in enumerate(plant.state_names)}
             columns.update({name: self.trace.u[row, :end, i]
                             for i, name in enumerate(plant.input_names)})
+            if self.trace.y is not None:
+                columns.update({name: self.trace.y[row, :end, i]
+                                for i, name in enumerate(output_names(plant))})
             columns.update({f"{name}_ref": self.trace.r[row, :end, i]
                             for i, name in enumerate(problem.controller.measured)})
             path = folder / f"{tag}_{sc.name}.csv"

@@ -8,18 +8,19 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import plants
 from objectives.specs import Assessment, Channel, Constraint, assess
 from tuner.controllers.loops import LoopController, mixing_name
 from tuner.controllers.fuzzy_loop import FuzzyLoop
+from plants.contract import output_names
 from tuner.controllers.pid import PIDLoop
-from tuner.errors import SpecError
-from tuner.signals import Signal
+from tuner.signals import Signal, sample
 from tuner.simulate import Schedule, Trace, simulate
+from tuner.plant_spec import make_plant
 from tuner.space import Parameter, Space
 from tuner.spec import LoopSpec, Spec, Tunable
 
@@ -50,7 +51,7 @@ class Problem:
     schedule
         References and disturbances of the S scenarios on the sample grid.
     measured
-        ``(L,)`` state index each loop measures.
+        ``(L,)`` index of the plant output each loop measures.
     constraints
         Every scenario's constraints.
     """
@@ -158,15 +159,14 @@ class Problem:
                 start = sc.references.get(signal, Signal.constant(0.0)).start
                 begin = min(int(round(start / dt)), end - 2)
                 channels[(sc.name, signal)] = Channel(
-                    sc.name, signal, rows, self.plant.state_names.index(signal), "response",
+                    sc.name, signal, rows, output_names(self.plant).index(signal), "response",
                     ref, slice(begin, end), scale, band)
         return channels, scenarios
 
 
 def build(spec: Spec) -> Problem:
     """Turn a loaded spec into a Problem."""
-    cls = plants.plant_class(spec.plant.id)
-    plant = cls(**spec.plant.params)
+    plant = make_plant(spec.plant, spec.source.parent if spec.source else Path.cwd())
     cs = spec.controller
     loops = tuple(_loop(l, cs.dt) for l in cs.loops)
     mixing = tuple((a, loop) for a in plant.input_names for loop in cs.mixing.get(a, {}))
@@ -199,11 +199,10 @@ def build(spec: Spec) -> Problem:
     refs = np.stack([np.stack([sc.references.get(l.measure, Signal.constant(0.0))(t)
                                for l in cs.loops], axis=-1) for sc in spec.scenarios], axis=1)
     t_sub = (t[:-1, None] + np.arange(substeps)[None, :] * spec.dt)
-    dist = np.stack([np.stack([sc.disturbances.get(d, Signal.constant(0.0))(t_sub)
-                               for d in plant.disturbance_names], axis=-1)
+    dist = np.stack([sample(sc.disturbances, plant.disturbance_names, t_sub)
                      for sc in spec.scenarios], axis=2)
     schedule = Schedule(t, refs, dist, np.zeros(0, dtype=int))
-    measured = np.array([plant.state_names.index(l.measure) for l in cs.loops])
+    measured = np.array([output_names(plant).index(l.measure) for l in cs.loops])
     constraints = tuple(Constraint(sc.name, ch.signal, metric, bound)
                         for sc in spec.scenarios for ch in sc.channels
                         for metric, bound in ch.bounds.items())

@@ -8,7 +8,7 @@ import numpy as np
 
 from tuner.reader import Node
 
-__all__ = ["Signal", "read_signal"]
+__all__ = ["Signal", "read_signal", "sample"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,14 @@ _KEYS = {
     "pulse": ("type", "at", "value", "duration"),
     "ramp": ("type", "at", "slope", "duration"),
 }
+
+
+def sample(signals: dict[str, Signal], names: tuple[str, ...], t: np.ndarray) -> np.ndarray:
+    """The named signals (0 where not given) at times ``t`` (s): ``t.shape + (len(names),)``."""
+    out = np.zeros(np.shape(t) + (len(names),))
+    for i, name in enumerate(names):
+        out[..., i] = signals.get(name, Signal.constant(0.0))(t)
+    return out
 
 
 def read_signal(node: Node) -> Signal:

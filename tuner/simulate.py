@@ -3,6 +3,9 @@
 One call simulates R rows (candidates x scenarios) at once: the controller is
 sampled every ``controller.dt`` seconds and its inputs are held while the plant is
 integrated by ``substeps`` RK4 steps of ``controller.dt / substeps`` seconds each.
+The controller measures the plant's outputs (its states unless the plant defines
+``outputs``) at each sample just before its new input is applied, i.e. under the
+input held over the previous interval (zero before t = 0).
 A row whose state fails (fell over, not finite) is frozen at its last good state,
 its inputs held at their last value, and stops contributing; the rest of the
 batch runs on.
@@ -15,6 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from plants.contract import has_outputs, output_names, outputs
 from tuner.ops import NUMPY, Ops
 
 __all__ = ["Schedule", "Trace", "rk4_step", "simulate"]
@@ -67,6 +71,9 @@ class Trace:
         ``(R, N + 1, L)`` references of the loops.
     failed_at
         ``(R,)`` time of failure, s (``inf`` if the row never failed).
+    y
+        ``(R, N + 1, p)`` plant outputs as measured at each sample; None when the
+        plant's outputs are its states.
     """
 
     t: np.ndarray
@@ -74,6 +81,12 @@ class Trace:
     u: np.ndarray
     r: np.ndarray
     failed_at: np.ndarray
+    y: np.ndarray | None = None
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """``(R, N + 1, p)`` the measured outputs (the states when ``y`` is None)."""
+        return self.x if self.y is None else self.y
 
 
 def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray,
@@ -92,7 +105,7 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
     x0
         ``(R, n)`` initial states.
     measured
-        ``(L,)`` index of the state each loop measures.
+        ``(L,)`` index of the plant output each loop measures.
     schedule
         References, disturbances and sample grid.
     """
@@ -105,19 +118,26 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
     xs = np.empty((n_rows, n_samples + 1, x0.shape[1]))
     us = np.empty((n_rows, n_samples + 1, len(plant.input_names)))
     rs = np.empty((n_rows, n_samples + 1, measured.size))
+    ys = np.empty((n_rows, n_samples + 1, len(output_names(plant)))) \
+        if has_outputs(plant) else None
     failed_at = np.full(n_rows, np.inf)
     x = np.array(x0, dtype=float)
+    u = np.zeros((n_rows, len(plant.input_names)))
     params = controller.prepare(params)
-    state = controller.initial_state(x[:, measured], schedule.references[0][rows], ops)
+    y = outputs(plant, x, u, ops)
+    state = controller.initial_state(y[:, measured], schedule.references[0][rows], ops)
     dead = np.zeros(n_rows, dtype=bool)
     u_held = None
     with np.errstate(all="ignore"):
         for k in range(n_samples + 1):
             r = schedule.references[k][rows]
-            u, state = controller.step(params, state, x[:, measured], r, ops)
+            y = outputs(plant, x, u, ops)
+            u, state = controller.step(params, state, y[:, measured], r, ops)
             if dead.any():
                 u = np.where(dead[:, None], u_held, u)
             xs[:, k], us[:, k], rs[:, k] = x, u, r
+            if ys is not None:
+                ys[:, k] = y
             if k == n_samples:
                 break
             held = x
@@ -132,5 +152,7 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
                 if dead.all():
                     xs[:, k + 1:], us[:, k + 1:] = x[:, None], u_held[:, None]
                     rs[:, k + 1:] = schedule.references[k + 1:].transpose(1, 0, 2)[rows]
+                    if ys is not None:
+                        ys[:, k + 1:] = outputs(plant, x, u_held, ops)[:, None]
                     break
-    return Trace(t, xs, us, rs, failed_at)
+    return Trace(t, xs, us, rs, failed_at, ys)

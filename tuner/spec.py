@@ -17,9 +17,12 @@ import yaml
 
 import plants
 from objectives.metrics import METRICS
+from plants.contract import output_names, outputs
 from tuner.errors import SpecError
 from tuner.controllers.fuzzy_loop import FuzzyStructure
 from tuner.fuzzy_spec import read_fuzzy
+from tuner.ops import NUMPY
+from tuner.plant_spec import PlantSpec, read_plant
 from tuner.reader import Node
 from tuner.records import plain
 from tuner.signals import Signal, read_signal
@@ -39,7 +42,7 @@ PID_GAINS = ("kp", "ki", "kd")
 
 @dataclass(frozen=True)
 class LoopSpec:
-    """One feedback loop: measures ``measure`` against its reference.
+    """One feedback loop: measures the plant output ``measure`` against its reference.
 
     ``parameters`` maps each parameter's name within the loop to a value or a
     Tunable: for a PID ``kp`` (output units per signal unit), ``ki`` (per signal
@@ -70,15 +73,6 @@ class ControllerSpec:
     dt: float
     loops: tuple[LoopSpec, ...]
     mixing: dict[str, dict[str, Value]]
-
-
-@dataclass(frozen=True)
-class PlantSpec:
-    """Plant id, parameter overrides, and actuator limits per input (input units)."""
-
-    id: str
-    params: dict[str, float]
-    input_limits: dict[str, tuple[float, float]]
 
 
 @dataclass(frozen=True)
@@ -203,11 +197,10 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise SpecError("", f"not valid YAML{where}") from None
     root = Node(document).mapping()
-    plant = _plant(root.get("plant"))
-    plant_cls = plants.plant_class(plant.id)
     base_dir = source.parent if source is not None else Path.cwd()
-    controller = _controller(root.get("controller"), plant_cls, base_dir)
-    scenarios = tuple(_scenario(n, plant_cls, controller)
+    plant, model = read_plant(root.get("plant"), base_dir)
+    controller = _controller(root.get("controller"), model, base_dir)
+    scenarios = tuple(_scenario(n, model, controller)
                       for n in _nonempty(root.get("scenarios")))
     _unique([s.name for s in scenarios], root.get("scenarios"), "scenario")
     dt = root.get("simulation").get("dt").number(positive=True)
@@ -219,7 +212,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         if controller.dt > scenario.duration:
             raise node.get("duration").fail(
                 f"shorter than the controller's sample time ({controller.dt:g} s)")
-    signals = _signal_names(plant_cls, controller)
+    signals = _signal_names(model)
     objective = root.get("objective", {})
     cost = tuple(_cost(n, signals, scenarios) for n in objective.get("cost", []).elements())
     margin = objective.get("margin", 0.0).number(nonnegative=True)
@@ -264,39 +257,15 @@ def read_gains_file(path: Path, names: tuple[str, ...]) -> dict[str, float]:
 
 # --- sections ---------------------------------------------------------------------------
 
-def _plant(node: Node) -> PlantSpec:
-    plant_id = node.get("id").string(tuple(plants.PLANTS))
-    cls = plants.plant_class(plant_id)
-    known = plants.parameter_names(cls)
-    params = {}
-    for key, child in node.get("params", {}).items():
-        if key not in known:
-            raise SpecError(child.path, f"unknown parameter of {plant_id}; known: {', '.join(known)}")
-        default = getattr(cls, key)
-        params[key] = child.string() if isinstance(default, str) else child.number()
-    limits = {}
-    for key, child in node.get("input_limits", {}).items():
-        if key not in cls.input_names:
-            raise SpecError(child.path, f"unknown input; inputs: {', '.join(cls.input_names)}")
-        limits[key] = child.interval()
-    node.done()
-    try:
-        cls(**params)
-    except ValueError as exc:
-        raise node.get("params").fail(str(exc)) from None
-    full = {name: limits.get(name, (-math.inf, math.inf)) for name in cls.input_names}
-    return PlantSpec(plant_id, params, full)
-
-
-def _controller(node: Node, plant_cls: type, base_dir: Path) -> ControllerSpec:
+def _controller(node: Node, plant: Any, base_dir: Path) -> ControllerSpec:
     dt = node.get("dt").number(positive=True)
-    loops = tuple(_loop(n, plant_cls, base_dir) for n in _nonempty(node.get("loops")))
+    loops = tuple(_loop(n, plant, base_dir) for n in _nonempty(node.get("loops")))
     _unique([loop.name for loop in loops], node.get("loops"), "loop")
     names = [loop.name for loop in loops]
     mixing: dict[str, dict[str, Value]] = {}
     for actuator, row in node.get("mixing").items():
-        if actuator not in plant_cls.input_names:
-            raise SpecError(row.path, f"unknown input; inputs: {', '.join(plant_cls.input_names)}")
+        if actuator not in plant.input_names:
+            raise SpecError(row.path, f"unknown input; inputs: {', '.join(plant.input_names)}")
         mixing[actuator] = {}
         for loop_name, weight in row.items():
             if loop_name not in names:
@@ -309,12 +278,12 @@ def _controller(node: Node, plant_cls: type, base_dir: Path) -> ControllerSpec:
     return ControllerSpec(dt, loops, mixing)
 
 
-def _loop(node: Node, plant_cls: type, base_dir: Path) -> LoopSpec:
+def _loop(node: Node, plant: Any, base_dir: Path) -> LoopSpec:
     name = node.get("name").string()
     if not name.isidentifier():
         raise node.get("name").fail("expected a name of letters, digits and underscores")
     kind = node.get("type", "pid").string(tuple(LOOP_TYPES))
-    measure = node.get("measure").string(plant_cls.state_names)
+    measure = node.get("measure").string(output_names(plant))
     limits = node.get("output_limits").interval() if node.has("output_limits") else (
         -math.inf, math.inf)
     if kind == "flc":
@@ -328,13 +297,13 @@ def _loop(node: Node, plant_cls: type, base_dir: Path) -> LoopSpec:
     return LoopSpec(name, kind, measure, gains, tf, on, limits)
 
 
-def _scenario(node: Node, plant_cls: type, controller: ControllerSpec) -> ScenarioSpec:
+def _scenario(node: Node, plant: Any, controller: ControllerSpec) -> ScenarioSpec:
     name = node.get("name").string()
     duration = node.get("duration").number(positive=True)
     x0 = {}
     for key, child in node.get("x0", {}).items():
-        if key not in plant_cls.state_names:
-            raise SpecError(child.path, f"unknown state; states: {', '.join(plant_cls.state_names)}")
+        if key not in plant.state_names:
+            raise SpecError(child.path, f"unknown state; states: {', '.join(plant.state_names)}")
         x0[key] = child.number()
     measured = [loop.measure for loop in controller.loops]
     references = {}
@@ -344,27 +313,34 @@ def _scenario(node: Node, plant_cls: type, controller: ControllerSpec) -> Scenar
         references[key] = read_signal(child)
     disturbances = {}
     for key, child in node.get("disturbances", {}).items():
-        if key not in plant_cls.disturbance_names:
+        if key not in plant.disturbance_names:
             raise SpecError(child.path, "unknown disturbance; disturbances: "
-                            + ", ".join(plant_cls.disturbance_names))
+                            + (", ".join(plant.disturbance_names) or "none"))
         disturbances[key] = read_signal(child)
     params = {}
-    known = plants.parameter_names(plant_cls)
+    known = plants.parameter_names(type(plant))
     for key, child in node.get("params", {}).items():
-        if key not in known or isinstance(getattr(plant_cls, key), str):
-            raise SpecError(child.path, "unknown numeric plant parameter")
+        if key not in known or type(getattr(plant, key)) is not float:
+            numeric = [k for k in known if type(getattr(plant, k)) is float]
+            raise SpecError(child.path, "unknown numeric plant parameter; known: "
+                            + (", ".join(numeric) or "none"))
         params[key] = child.number()
-    signals = _signal_names(plant_cls, controller)
+    if params:
+        try:
+            dataclasses.replace(plant, **params)
+        except (TypeError, ValueError) as exc:
+            raise node.get("params").fail(f"cannot make the plant: {exc}") from None
+    signals = _signal_names(plant)
     channels = []
     for key, child in node.get("specs", {}).items():
         if key not in signals:
             raise SpecError(child.path, f"unknown signal; signals: {', '.join(signals)}")
-        channels.append(_channel(key, child, plant_cls, x0, references))
+        channels.append(_channel(key, child, plant, x0, references))
     node.done()
     return ScenarioSpec(name, duration, x0, references, disturbances, params, tuple(channels))
 
 
-def _channel(signal: str, node: Node, plant_cls: type, x0: dict[str, float],
+def _channel(signal: str, node: Node, plant: Any, x0: dict[str, float],
              references: dict[str, Signal]) -> ChannelSpec:
     bounds = {}
     scale = node.get("scale").number(positive=True) if node.has("scale") else None
@@ -374,23 +350,31 @@ def _channel(signal: str, node: Node, plant_cls: type, x0: dict[str, float],
             continue
         if key not in METRICS:
             raise SpecError(child.path, f"unknown metric; metrics: {', '.join(METRICS)}")
-        is_input = signal in plant_cls.input_names
+        is_input = signal in plant.input_names
         if (METRICS[key].kind == "input") != is_input:
             raise SpecError(child.path, f"metric {key!r} does not apply to "
                             + ("an input" if is_input else "a response"))
         bounds[key] = child.number()
     relative = {"rise_time", "settling_time", "overshoot", "steady_state_error"}
-    if scale is None and signal in plant_cls.state_names and relative & set(bounds):
+    if scale is None and signal not in plant.input_names and relative & set(bounds):
         ref = references.get(signal, Signal.constant(0.0))
-        move = float(ref(np.array([1e9]))[0]) - x0.get(signal, 0.0)
+        move = float(ref(np.array([1e9]))[0]) - _initial_output(plant, x0, signal)
         if move == 0.0:
             raise node.fail("the signal neither steps nor starts off its reference: "
                             "give 'scale' (signal units) for its relative metrics")
     return ChannelSpec(signal, bounds, scale, band)
 
 
-def _signal_names(plant_cls: type, controller: ControllerSpec) -> tuple[str, ...]:
-    return tuple(plant_cls.state_names) + tuple(plant_cls.input_names)
+def _signal_names(plant: Any) -> tuple[str, ...]:
+    """What specs and costs may name: the plant's outputs and inputs."""
+    return output_names(plant) + tuple(plant.input_names)
+
+
+def _initial_output(plant: Any, x0: dict[str, float], signal: str) -> float:
+    """Output ``signal`` at the initial state ``x0`` (by state name) with zero input."""
+    x = np.array([[x0.get(name, 0.0) for name in plant.state_names]])
+    y = outputs(plant, x, np.zeros((1, len(plant.input_names))), NUMPY)
+    return float(y[0, output_names(plant).index(signal)])
 
 
 def _cost(node: Node, signals: tuple[str, ...], scenarios: tuple[ScenarioSpec, ...]) -> CostTerm:

@@ -15,7 +15,7 @@ import numpy as np
 
 from tuner import feasibility
 from tuner.problem import Problem
-from tuner.signals import Signal
+from tuner.signals import Signal, sample
 
 __all__ = ["ScenarioVerdict", "recovery_problem", "verdict"]
 
@@ -49,8 +49,7 @@ def recovery_problem(problem: Problem, index: int) -> feasibility.RecoveryProble
     high = np.array([problem.spec.plant.input_limits[a][1] for a in plant.input_names])
 
     def disturbance(t: np.ndarray) -> np.ndarray:
-        return np.stack([sc.disturbances.get(d, Signal.constant(0.0))(t)
-                         for d in plant.disturbance_names], axis=-1)
+        return sample(sc.disturbances, plant.disturbance_names, t)
 
     return feasibility.RecoveryProblem(plant=plant, x0=x0, input_low=low, input_high=high,
                                        targets=targets, horizon=horizon,

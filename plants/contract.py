@@ -1,0 +1,187 @@
+"""The plant contract: what every plant provides, its default outputs, and a check of it.
+
+A plant is an instance of a dataclass whose fields are its parameters, with
+
+- ``state_names``, ``input_names``, ``disturbance_names``: tuples of unique strings
+  (at least one state and one input; no disturbance is fine);
+- ``state_limits``: dict state name -> ``(low, high)``, the open interval outside
+  which the plant has failed (may be empty);
+- ``dynamics(x, u, d, ops)``: the state derivative, written once against
+  ``tuner.ops`` so it runs on NumPy batches ``(K, n)`` and on CasADi columns;
+- ``failed(x)``: ``(K,)`` bool, True where a row has failed (at least every row
+  that is not finite);
+- optionally ``output_names`` and ``outputs(x, u, ops)``: the signals loops
+  measure. Without them the outputs are the states.
+
+Optional ``state_units``, ``input_units`` and ``disturbance_units`` label reports.
+Every numeric parameter may be a ``(K,)`` array (one value per row), which is how
+scenario parameter overrides run in one batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from tuner.ops import NUMPY, Ops, casadi_ops
+
+__all__ = ["has_outputs", "output_names", "outputs", "check_plant"]
+
+_ROWS = 3  # batch size of the check
+
+
+def has_outputs(plant: Any) -> bool:
+    """True if the plant defines its own outputs (else they are its states)."""
+    return hasattr(plant, "outputs")
+
+
+def output_names(plant: Any) -> tuple[str, ...]:
+    """Names of the signals loops can measure: the outputs, else the states."""
+    return tuple(plant.output_names) if has_outputs(plant) else tuple(plant.state_names)
+
+
+def outputs(plant: Any, x: Any, u: Any, ops: Ops) -> Any:
+    """Measured signals of state ``x`` under input ``u``: ``(K, p)`` (the states by default)."""
+    return plant.outputs(x, u, ops) if has_outputs(plant) else x
+
+
+def check_plant(plant: Any) -> None:
+    """Check a dataclass plant instance against the contract; raise ValueError saying
+    what is wrong.
+
+    The checks: the named attributes exist with the right types, names are unique
+    and non-empty strings, ``state_limits`` names states with low < high;
+    ``dynamics`` (and ``outputs``) return finite arrays of the right shape on a
+    NumPy batch at the zero state, also with every float parameter given as a
+    ``(K,)`` array, and a column of the right shape on CasADi symbols;
+    ``failed`` returns a ``(K,)`` bool array, True for a row that is not finite.
+    """
+    names = {}
+    for attribute in ("state_names", "input_names", "disturbance_names") + (
+            ("output_names",) if has_outputs(plant) else ()):
+        names[attribute] = _names(plant, attribute, empty=attribute == "disturbance_names")
+    if hasattr(plant, "output_names") and not has_outputs(plant):
+        raise ValueError("has output_names but no outputs(x, u, ops)")
+    every = [n for group in names.values() for n in group]
+    repeated = sorted({n for n in every if every.count(n) > 1})
+    if repeated:
+        raise ValueError("names must be unique across states, inputs, disturbances and "
+                         f"outputs; repeated: {', '.join(repeated)}")
+    for attribute in ("state_units", "input_units", "disturbance_units"):
+        if hasattr(plant, attribute):
+            units = getattr(plant, attribute)
+            group = names[attribute.replace("units", "names")]
+            if not (isinstance(units, (tuple, list)) and len(units) == len(group)
+                    and all(isinstance(u, str) for u in units)):
+                raise ValueError(f"{attribute}: expected {len(group)} strings, one per name")
+    _check_limits(plant, names["state_names"])
+    for attribute in ("dynamics", "failed"):
+        if not callable(getattr(plant, attribute, None)):
+            raise ValueError(f"has no method {attribute}")
+    n, m, nd = (len(names[a]) for a in ("state_names", "input_names", "disturbance_names"))
+    x, u, d = np.zeros((_ROWS, n)), np.zeros((_ROWS, m)), np.zeros((_ROWS, nd))
+    rate = _evaluate(plant, "dynamics", (x, u, d, NUMPY), (_ROWS, n), "state")
+    if has_outputs(plant):
+        _evaluate(plant, "outputs", (x, u, NUMPY), (_ROWS, len(names["output_names"])),
+                  "output")
+    _check_batched_parameters(plant, (x, u, d), rate)
+    _check_casadi(plant, n, m, nd)
+    _check_failed(plant, x)
+
+
+def _names(plant: Any, attribute: str, empty: bool) -> tuple[str, ...]:
+    if not hasattr(plant, attribute):
+        raise ValueError(f"has no attribute {attribute} (a tuple of names)")
+    value = getattr(plant, attribute)
+    if not isinstance(value, (tuple, list)) or not all(
+            isinstance(v, str) and v for v in value):
+        raise ValueError(f"{attribute}: expected a tuple of non-empty strings, "
+                         f"got {value!r}")
+    if not value and not empty:
+        raise ValueError(f"{attribute}: expected at least one name")
+    return tuple(value)
+
+
+def _check_limits(plant: Any, states: tuple[str, ...]) -> None:
+    limits = getattr(plant, "state_limits", None)
+    if not isinstance(limits, dict):
+        raise ValueError("state_limits: expected a dict state -> (low, high) (may be empty)")
+    for name, interval in limits.items():
+        if name not in states:
+            raise ValueError(f"state_limits: {name!r} is not a state")
+        try:
+            low, high = (float(v) for v in interval)
+        except (TypeError, ValueError):
+            raise ValueError(f"state_limits[{name!r}]: expected (low, high)") from None
+        if not low < high:
+            raise ValueError(f"state_limits[{name!r}]: low {low:g} is not below high {high:g}")
+
+
+def _evaluate(plant: Any, method: str, args: tuple, shape: tuple[int, int],
+              what: str) -> np.ndarray:
+    """Call ``plant.<method>(*args)`` on NumPy and check shape and finiteness."""
+    try:
+        with np.errstate(all="ignore"):
+            out = getattr(plant, method)(*args)
+    except Exception as exc:  # the user's code: report whatever it raised
+        raise ValueError(f"{method} raised {type(exc).__name__} on a NumPy batch of "
+                         f"{_ROWS} zero states: {exc}") from None
+    if not isinstance(out, np.ndarray) or out.shape != shape:
+        got = f"shape {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
+        raise ValueError(f"{method} returned {got} on a batch of {_ROWS} zero states; "
+                         f"expected an array of shape {shape} (rows, {what}s)")
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{method} returned non-finite values at the zero state")
+    return out
+
+
+def _check_batched_parameters(plant: Any, args: tuple, rate: np.ndarray) -> None:
+    """Every float parameter as a ``(K,)`` array gives the same derivative."""
+    floats = {f.name: np.full(_ROWS, getattr(plant, f.name)) for f in dataclasses.fields(plant)
+              if isinstance(getattr(plant, f.name), float)}
+    if not floats:
+        return
+    try:
+        batched = dataclasses.replace(plant, **floats)
+        with np.errstate(all="ignore"):
+            out = batched.dynamics(*args, NUMPY)
+        same = np.allclose(out, rate, rtol=1e-12, atol=0.0, equal_nan=True)
+    except Exception as exc:
+        raise ValueError("dynamics fails with its float parameters as (K,) arrays "
+                         f"(one value per row): {type(exc).__name__}: {exc}") from None
+    if not same:
+        raise ValueError("dynamics gives other values with its float parameters as (K,) "
+                         "arrays (one value per row)")
+
+
+def _check_casadi(plant: Any, n: int, m: int, nd: int) -> None:
+    import casadi as ca
+
+    x, u, d = ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("d", nd)
+    try:
+        out = plant.dynamics(x, u, d, casadi_ops())
+    except Exception as exc:
+        raise ValueError(f"dynamics fails on CasADi symbols (write it with ops.*, not "
+                         f"numpy): {type(exc).__name__}: {exc}") from None
+    if not isinstance(out, (ca.SX, ca.MX, ca.DM)) or out.shape != (n, 1):
+        got = out.shape if hasattr(out, "shape") else type(out).__name__
+        raise ValueError(f"dynamics returned {got} on CasADi symbols; expected ({n}, 1)")
+
+
+def _check_failed(plant: Any, x: np.ndarray) -> None:
+    broken = x.copy()
+    broken[0, 0] = np.nan
+    try:
+        at_zero, at_nan = plant.failed(x), plant.failed(broken)
+    except Exception as exc:
+        raise ValueError(f"failed raised {type(exc).__name__}: {exc}") from None
+    for out in (at_zero, at_nan):
+        if not (isinstance(out, np.ndarray) and out.shape == (_ROWS,) and out.dtype == bool):
+            got = f"{out.dtype} array of shape {out.shape}" if isinstance(out, np.ndarray) \
+                else type(out).__name__
+            raise ValueError(f"failed returned {got}; expected a bool array of shape "
+                             f"({_ROWS},), one per row")
+    if not at_nan[0]:
+        raise ValueError("failed is False for a row that is not finite")

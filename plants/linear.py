@@ -1,0 +1,293 @@
+"""Linear time-invariant plant from a spec: state space or transfer function, input delay.
+
+The plant is ::
+
+    x' = A x + B (u(t - T) + d(t))
+    y  = C x + D u(t - T)
+
+with ``T`` the input delay (s). A delay is represented by an ``[N/N]`` Padé
+approximant of ``exp(-s T)`` per input, whose ``N`` states are appended to the
+process states (names ``<input>_delay1`` ... ``<input>_delayN``). The Padé filter
+is all-pass (its gain is exactly 1 at every frequency); its phase lag follows
+``omega T`` within 1 degree up to ``omega T`` = 0.60, 1.72, 3.08, 4.56, 6.12, 7.74
+for N = 1 ... 6. On ``1/(s+1)^3`` with T = 1 s, the step response of the Padé
+model differs from the exactly delayed one by at most 1.7e-2, 3.0e-3, 7.6e-4,
+3.1e-4, 1.6e-4, 8.7e-5 (N = 1 ... 6). Its poles have magnitudes of order N / T:
+short delays with a high order need a short ``simulation.dt`` (RK4 is stable only
+for ``|dt * pole|`` below about 2.8).
+
+The load disturbance ``d`` enters with the delayed input, after the delay: one
+disturbance ``d_<input>`` per input, in the input's units.
+
+Everything is written against ``tuner.ops`` as sums of products, so it runs
+batched on NumPy and symbolically on CasADi; ``input_delay`` may be a ``(K,)``
+array (one delay per row) when scenarios override it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, ClassVar, Sequence
+
+import numpy as np
+
+from tuner.ops import Ops
+
+__all__ = ["LinearPlant", "pade"]
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+def pade(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``[N/N]`` Padé approximant of ``exp(-sigma)``, ``sigma = s T``.
+
+    Parameters
+    ----------
+    order : int
+        N >= 1.
+
+    Returns
+    -------
+    numerator, denominator : array (N + 1,)
+        Polynomial coefficients in ``sigma``, highest power first; the
+        denominator is monic. ``c_k = (2N - k)! N! / ((2N)! k! (N - k)!)`` is the
+        coefficient of ``sigma^k`` in the denominator and ``(-1)^k c_k`` in the
+        numerator.
+    """
+    n = order
+    c = np.array([math.factorial(2 * n - k) * math.factorial(n)
+                  / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k))
+                  for k in range(n + 1)])
+    numerator = (c * (-1.0) ** np.arange(n + 1))[::-1] / c[-1]
+    return numerator, c[::-1] / c[-1]
+
+
+@dataclass(frozen=True)
+class LinearPlant:
+    """Linear plant ``x' = A x + B (u(t - T) + d)``, ``y = C x + D u(t - T)``.
+
+    Parameters
+    ----------
+    A : tuple of tuples (n, n)
+        State matrix, 1/s.
+    B : tuple of tuples (n, m)
+        Input matrix, state units per input unit per second.
+    C : tuple of tuples (p, n)
+        Output matrix, output units per state unit.
+    D : tuple of tuples (p, m)
+        Feedthrough, output units per input unit.
+    process_states : tuple of str (n,)
+        Names of the states of ``A``.
+    input_names : tuple of str (m,)
+        Names of the inputs.
+    output_names : tuple of str (p,)
+        Names of the outputs (what loops measure).
+    input_delay : float or array (K,)
+        Delay ``T`` of every input, s (0: none).
+    pade_order : int
+        Order N of the Padé approximant of the delay (0 exactly when there is no
+        delay).
+
+    Notes
+    -----
+    Units are whatever the user's matrices are in. The plant never fails except
+    by a state that is not finite (an unstable loop overflows).
+    """
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+    process_states: tuple[str, ...]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    input_delay: Any = 0.0
+    pade_order: int = 0
+
+    #: A linear plant has no state limits; it fails only by a non-finite state.
+    state_limits: ClassVar[dict[str, tuple[float, float]]] = {}
+
+    def __post_init__(self) -> None:
+        n, m, p = len(self.process_states), len(self.input_names), len(self.output_names)
+        for name, rows, columns, what in (("A", n, n, "state"), ("B", n, m, "input"),
+                                          ("C", p, n, "state"), ("D", p, m, "input")):
+            matrix = tuple(tuple(float(v) for v in row) for row in getattr(self, name))
+            if len(matrix) != rows or any(len(row) != columns for row in matrix):
+                raise ValueError(f"{name}: expected {rows} x {columns} (rows x {what}s), "
+                                 f"got {_shape(matrix)}")
+            if not all(math.isfinite(v) for row in matrix for v in row):
+                raise ValueError(f"{name}: expected finite numbers")
+            object.__setattr__(self, name, matrix)
+        for name in ("process_states", "input_names", "output_names"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if min(n, m, p) == 0:
+            raise ValueError("expected at least one state, one input and one output")
+        names = self.state_names + self.input_names + self.output_names + self.disturbance_names
+        repeated = sorted({x for x in names if names.count(x) > 1})
+        if repeated:
+            raise ValueError(f"names must be unique across states, inputs, outputs and "
+                             f"disturbances; repeated: {', '.join(repeated)}")
+        delay = np.asarray(self.input_delay, dtype=float)
+        if not np.all(np.isfinite(delay)) or np.any(delay < 0):
+            raise ValueError("input_delay: expected a finite delay >= 0 s")
+        if self.pade_order < 0 or (self.pade_order == 0) != bool(np.all(delay == 0)):
+            raise ValueError("pade_order: expected >= 1 with a positive input_delay, "
+                             "0 without a delay")
+        if self.pade_order and np.any(delay == 0):
+            raise ValueError("input_delay: expected a positive delay with pade_order >= 1")
+
+    @classmethod
+    def from_transfer_function(cls, numerator: Sequence[float], denominator: Sequence[float],
+                               input_name: str = "u", output_name: str = "y",
+                               input_delay: float = 0.0, pade_order: int = 0) -> LinearPlant:
+        """A SISO plant ``G(s) = num(s) / den(s)`` in controller canonical form.
+
+        Parameters
+        ----------
+        numerator, denominator : sequence of float
+            Polynomial coefficients in s, highest power first; the transfer
+            function must be proper (degree of num <= degree of den >= 1).
+        input_name, output_name : str
+            Names of the input and the output.
+        input_delay : float
+            Delay of the input, s.
+        pade_order : int
+            Order of the Padé approximant of the delay (0 without a delay).
+
+        Returns
+        -------
+        LinearPlant
+            States ``x1 ... xn`` of ``scipy.signal.tf2ss``'s realisation.
+        """
+        from scipy import signal
+
+        num = np.trim_zeros(np.asarray(numerator, dtype=float), "f")
+        den = np.trim_zeros(np.asarray(denominator, dtype=float), "f")
+        if den.size < 2:
+            raise ValueError("denominator: expected a polynomial of degree >= 1")
+        if num.size > den.size:
+            raise ValueError("numerator: the transfer function must be proper "
+                             "(degree of the numerator <= degree of the denominator)")
+        if num.size == 0:
+            num = np.zeros(1)
+        a, b, c, d = signal.tf2ss(num, den)
+        return cls(_rows(a), _rows(b), _rows(c), _rows(d),
+                   tuple(f"x{i + 1}" for i in range(len(a))), (input_name,), (output_name,),
+                   input_delay, pade_order)
+
+    # --- the plant contract ----------------------------------------------------------
+    @property
+    def delay_states(self) -> tuple[str, ...]:
+        """Names of the Padé states, ``<input>_delay<k>``, input by input."""
+        return tuple(f"{name}_delay{k + 1}" for name in self.input_names
+                     for k in range(self.pade_order))
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Process states, then the delay states."""
+        return self.process_states + self.delay_states
+
+    @property
+    def disturbance_names(self) -> tuple[str, ...]:
+        """One load disturbance ``d_<input>`` per input, input units."""
+        return tuple(f"d_{name}" for name in self.input_names)
+
+    @cached_property
+    def _pade(self) -> tuple[Matrix, Matrix, Matrix, Matrix]:
+        """State space of the Padé filter for ``T = 1`` s (``sigma = s T``)."""
+        from scipy import signal
+
+        a, b, c, d = signal.tf2ss(*pade(self.pade_order))
+        return _rows(a), _rows(b), _rows(c), _rows(d)
+
+    def _process_input(self, x: list, u: list, d: list) -> list:
+        """``v = u(t - T) + d``: the Padé filters' outputs plus the disturbances."""
+        if not self.pade_order:
+            return [ui + di for ui, di in zip(u, d)]
+        _, _, c, dd = self._pade
+        n, order = len(self.process_states), self.pade_order
+        out = []
+        for i, (ui, di) in enumerate(zip(u, d)):
+            z = x[n + i * order:n + (i + 1) * order]
+            out.append(_dot(c[0], z, ui) + dd[0][0] * ui + di)
+        return out
+
+    def dynamics(self, x: Any, u: Any, d: Any, ops: Ops) -> Any:
+        """Time derivative of the state.
+
+        Parameters
+        ----------
+        x : array (K, n + m N) or CasADi (n + m N, 1)
+            Process states, then the Padé states of each input.
+        u : array (K, m) or CasADi (m, 1)
+            Inputs, input units.
+        d : array (K, m) or CasADi (m, 1)
+            Load disturbances, input units.
+        ops : Ops
+            Math backend.
+
+        Returns
+        -------
+        array (K, n + m N) or CasADi (n + m N, 1)
+        """
+        xs, us, ds = ops.unpack(x), ops.unpack(u), ops.unpack(d)
+        n = len(self.process_states)
+        v = self._process_input(xs, us, ds)
+        rates = [_dot(a_row, xs[:n], xs[0]) + _dot(b_row, v, xs[0])
+                 for a_row, b_row in zip(self.A, self.B)]
+        if self.pade_order:
+            a, b, _, _ = self._pade
+            order = self.pade_order
+            for i, ui in enumerate(us):
+                z = xs[n + i * order:n + (i + 1) * order]
+                rates += [(_dot(a_row, z, ui) + b_row[0] * ui) / self.input_delay
+                          for a_row, b_row in zip(a, b)]
+        return ops.pack(rates)
+
+    def outputs(self, x: Any, u: Any, ops: Ops) -> Any:
+        """Outputs ``y = C x + D u(t - T)``.
+
+        Parameters
+        ----------
+        x : array (K, n + m N) or CasADi column
+            State.
+        u : array (K, m) or CasADi (m, 1)
+            Inputs, input units.
+        ops : Ops
+            Math backend.
+
+        Returns
+        -------
+        array (K, p) or CasADi (p, 1)
+        """
+        xs, us = ops.unpack(x), ops.unpack(u)
+        v = self._process_input(xs, us, [0.0] * len(us))
+        n = len(self.process_states)
+        return ops.pack([_dot(c_row, xs[:n], xs[0]) + _dot(d_row, v, xs[0])
+                         for c_row, d_row in zip(self.C, self.D)])
+
+    def failed(self, x: np.ndarray) -> np.ndarray:
+        """True for each row ``(K,)`` whose state is not finite."""
+        return ~np.all(np.isfinite(x), axis=-1)
+
+
+def _dot(row: Sequence[float], values: Sequence[Any], like: Any) -> Any:
+    """``sum(row[j] * values[j])`` over the nonzero entries; ``0 * like`` if none."""
+    terms = [w * v for w, v in zip(row, values) if w != 0.0]
+    if not terms:
+        return 0.0 * like
+    total = terms[0]
+    for term in terms[1:]:
+        total = total + term
+    return total
+
+
+def _rows(matrix: np.ndarray) -> Matrix:
+    return tuple(tuple(float(v) for v in row) for row in np.atleast_2d(matrix))
+
+
+def _shape(matrix: Matrix) -> str:
+    widths = sorted({len(row) for row in matrix})
+    return f"{len(matrix)} x {'/'.join(map(str, widths)) or 0}"
