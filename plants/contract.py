@@ -27,7 +27,7 @@ import numpy as np
 
 from tuner.ops import NUMPY, Ops, casadi_ops
 
-__all__ = ["has_outputs", "output_names", "outputs", "check_plant"]
+__all__ = ["has_outputs", "output_names", "outputs", "check_plant", "describe_exception"]
 
 _ROWS = 3  # batch size of the check
 
@@ -91,6 +91,12 @@ def check_plant(plant: Any) -> None:
     _check_failed(plant, x)
 
 
+def describe_exception(exc: BaseException) -> str:
+    """``TypeError: first line of the message``: one line for any exception."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+
+
 def _names(plant: Any, attribute: str, empty: bool) -> tuple[str, ...]:
     if not hasattr(plant, attribute):
         raise ValueError(f"has no attribute {attribute} (a tuple of names)")
@@ -126,8 +132,8 @@ def _evaluate(plant: Any, method: str, args: tuple, shape: tuple[int, int],
         with np.errstate(all="ignore"):
             out = getattr(plant, method)(*args)
     except Exception as exc:  # the user's code: report whatever it raised
-        raise ValueError(f"{method} raised {type(exc).__name__} on a NumPy batch of "
-                         f"{_ROWS} zero states: {exc}") from None
+        raise ValueError(f"{method} raised {describe_exception(exc)} (on a NumPy batch of "
+                         f"{_ROWS} zero states)") from None
     if not isinstance(out, np.ndarray) or out.shape != shape:
         got = f"shape {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
         raise ValueError(f"{method} returned {got} on a batch of {_ROWS} zero states; "
@@ -150,7 +156,7 @@ def _check_batched_parameters(plant: Any, args: tuple, rate: np.ndarray) -> None
         same = np.allclose(out, rate, rtol=1e-12, atol=0.0, equal_nan=True)
     except Exception as exc:
         raise ValueError("dynamics fails with its float parameters as (K,) arrays "
-                         f"(one value per row): {type(exc).__name__}: {exc}") from None
+                         f"(one value per row): {describe_exception(exc)}") from None
     if not same:
         raise ValueError("dynamics gives other values with its float parameters as (K,) "
                          "arrays (one value per row)")
@@ -164,7 +170,7 @@ def _check_casadi(plant: Any, n: int, m: int, nd: int) -> None:
         out = plant.dynamics(x, u, d, casadi_ops())
     except Exception as exc:
         raise ValueError(f"dynamics fails on CasADi symbols (write it with ops.*, not "
-                         f"numpy): {type(exc).__name__}: {exc}") from None
+                         f"numpy): {describe_exception(exc)}") from None
     if not isinstance(out, (ca.SX, ca.MX, ca.DM)) or out.shape != (n, 1):
         got = out.shape if hasattr(out, "shape") else type(out).__name__
         raise ValueError(f"dynamics returned {got} on CasADi symbols; expected ({n}, 1)")
@@ -176,7 +182,7 @@ def _check_failed(plant: Any, x: np.ndarray) -> None:
     try:
         at_zero, at_nan = plant.failed(x), plant.failed(broken)
     except Exception as exc:
-        raise ValueError(f"failed raised {type(exc).__name__}: {exc}") from None
+        raise ValueError(f"failed raised {describe_exception(exc)}") from None
     for out in (at_zero, at_nan):
         if not (isinstance(out, np.ndarray) and out.shape == (_ROWS,) and out.dtype == bool):
             got = f"{out.dtype} array of shape {out.shape}" if isinstance(out, np.ndarray) \

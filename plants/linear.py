@@ -19,9 +19,10 @@ for ``|dt * pole|`` below about 2.8).
 The load disturbance ``d`` enters with the delayed input, after the delay: one
 disturbance ``d_<input>`` per input, in the input's units.
 
-Everything is written against ``tuner.ops`` as sums of products, so it runs
-batched on NumPy and symbolically on CasADi; ``input_delay`` may be a ``(K,)``
-array (one delay per row) when scenarios override it.
+The augmented system (process and Padé states) is built once as matrices and
+applied with ``ops.matvec``, so it runs batched on NumPy and symbolically on
+CasADi; ``input_delay`` may be a ``(K,)`` array (one delay per row) when
+scenarios override it.
 """
 
 from __future__ import annotations
@@ -132,10 +133,11 @@ class LinearPlant:
         delay = np.asarray(self.input_delay, dtype=float)
         if not np.all(np.isfinite(delay)) or np.any(delay < 0):
             raise ValueError("input_delay: expected a finite delay >= 0 s")
-        if self.pade_order < 0 or (self.pade_order == 0) != bool(np.all(delay == 0)):
-            raise ValueError("pade_order: expected >= 1 with a positive input_delay, "
-                             "0 without a delay")
-        if self.pade_order and np.any(delay == 0):
+        if self.pade_order < 0:
+            raise ValueError("pade_order: expected an integer >= 0")
+        if self.pade_order == 0 and np.any(delay != 0):
+            raise ValueError("input_delay: a delay needs pade_order >= 1")
+        if self.pade_order > 0 and np.any(delay == 0):
             raise ValueError("input_delay: expected a positive delay with pade_order >= 1")
 
     @classmethod
@@ -195,24 +197,31 @@ class LinearPlant:
         return tuple(f"d_{name}" for name in self.input_names)
 
     @cached_property
-    def _pade(self) -> tuple[Matrix, Matrix, Matrix, Matrix]:
-        """State space of the Padé filter for ``T = 1`` s (``sigma = s T``)."""
+    def _matrices(self) -> tuple[Any, Any, Any, Any, Any]:
+        """``(M, N, P, Cy, Dy)`` of the augmented system ``xi = [x; z]``.
+
+        ``xi' = M xi + N u + P d`` and ``y = Cy xi + Dy u``. With the Padé filter
+        ``(Ap, Bp, Cp, Dp)`` of ``T = 1`` per input, ``z' = (Ap z + Bp u) / T`` and
+        ``u(t - T) = Cp z + Dp u``. ``M`` and ``N`` are ``(K, ., .)`` when the delay
+        is a ``(K,)`` array.
+        """
+        a, b, c, d = (np.array(getattr(self, k)) for k in "ABCD")
+        n, m = b.shape
+        if not self.pade_order:
+            return a, b, b, c, d
         from scipy import signal
 
-        a, b, c, d = signal.tf2ss(*pade(self.pade_order))
-        return _rows(a), _rows(b), _rows(c), _rows(d)
-
-    def _process_input(self, x: list, u: list, d: list) -> list:
-        """``v = u(t - T) + d``: the Padé filters' outputs plus the disturbances."""
-        if not self.pade_order:
-            return [ui + di for ui, di in zip(u, d)]
-        _, _, c, dd = self._pade
-        n, order = len(self.process_states), self.pade_order
-        out = []
-        for i, (ui, di) in enumerate(zip(u, d)):
-            z = x[n + i * order:n + (i + 1) * order]
-            out.append(_dot(c[0], z, ui) + dd[0][0] * ui + di)
-        return out
+        ap, bp, cp, dp = signal.tf2ss(*pade(self.pade_order))
+        eye = np.eye(m)
+        az, bz, cz, dz = np.kron(eye, ap), np.kron(eye, bp), np.kron(eye, cp), dp[0, 0] * eye
+        nz = az.shape[0]
+        fixed = np.block([[a, b @ cz], [np.zeros((nz, n)), np.zeros((nz, nz))]])
+        scaled = np.block([[np.zeros((n, n + nz))], [np.zeros((nz, n)), az]])
+        per_second = 1.0 / np.asarray(self.input_delay, dtype=float)[..., None, None]
+        drive = np.vstack([b @ dz, np.zeros((nz, m))])
+        drive_scaled = np.vstack([np.zeros((n, m)), bz])
+        return (fixed + scaled * per_second, drive + drive_scaled * per_second,
+                np.vstack([b, np.zeros((nz, m))]), np.hstack([c, d @ cz]), d @ dz)
 
     def dynamics(self, x: Any, u: Any, d: Any, ops: Ops) -> Any:
         """Time derivative of the state.
@@ -232,19 +241,8 @@ class LinearPlant:
         -------
         array (K, n + m N) or CasADi (n + m N, 1)
         """
-        xs, us, ds = ops.unpack(x), ops.unpack(u), ops.unpack(d)
-        n = len(self.process_states)
-        v = self._process_input(xs, us, ds)
-        rates = [_dot(a_row, xs[:n], xs[0]) + _dot(b_row, v, xs[0])
-                 for a_row, b_row in zip(self.A, self.B)]
-        if self.pade_order:
-            a, b, _, _ = self._pade
-            order = self.pade_order
-            for i, ui in enumerate(us):
-                z = xs[n + i * order:n + (i + 1) * order]
-                rates += [(_dot(a_row, z, ui) + b_row[0] * ui) / self.input_delay
-                          for a_row, b_row in zip(a, b)]
-        return ops.pack(rates)
+        m, n, p, _, _ = self._matrices
+        return ops.matvec(m, x) + ops.matvec(n, u) + ops.matvec(p, d)
 
     def outputs(self, x: Any, u: Any, ops: Ops) -> Any:
         """Outputs ``y = C x + D u(t - T)``.
@@ -262,26 +260,12 @@ class LinearPlant:
         -------
         array (K, p) or CasADi (p, 1)
         """
-        xs, us = ops.unpack(x), ops.unpack(u)
-        v = self._process_input(xs, us, [0.0] * len(us))
-        n = len(self.process_states)
-        return ops.pack([_dot(c_row, xs[:n], xs[0]) + _dot(d_row, v, xs[0])
-                         for c_row, d_row in zip(self.C, self.D)])
+        _, _, _, c, d = self._matrices
+        return ops.matvec(c, x) + ops.matvec(d, u)
 
     def failed(self, x: np.ndarray) -> np.ndarray:
         """True for each row ``(K,)`` whose state is not finite."""
         return ~np.all(np.isfinite(x), axis=-1)
-
-
-def _dot(row: Sequence[float], values: Sequence[Any], like: Any) -> Any:
-    """``sum(row[j] * values[j])`` over the nonzero entries; ``0 * like`` if none."""
-    terms = [w * v for w, v in zip(row, values) if w != 0.0]
-    if not terms:
-        return 0.0 * like
-    total = terms[0]
-    for term in terms[1:]:
-        total = total + term
-    return total
 
 
 def _rows(matrix: np.ndarray) -> Matrix:

@@ -37,6 +37,10 @@ class Ops:
         Split a batch ``(K, n)`` (or a column ``(n, 1)``) into its n components.
     pack
         Inverse of ``unpack``: components back into ``(K, n)`` (or ``(n, 1)``).
+    matvec
+        ``matvec(M, x)``: the product ``M x`` of a constant matrix ``(p, n)`` and each
+        row of ``x`` ``(K, n)`` (or the column ``(n, 1)``); on NumPy ``M`` may also
+        be ``(K, p, n)``, one matrix per row.
     """
 
     name: str
@@ -53,6 +57,7 @@ class Ops:
     where: Callable[[Any, Any, Any], Any]
     unpack: Callable[[Any], list]
     pack: Callable[[Sequence[Any]], Any]
+    matvec: Callable[[Any, Any], Any]
 
     def clip(self, value: Any, low: Any, high: Any) -> Any:
         """Clamp ``value`` elementwise to ``[low, high]``."""
@@ -82,6 +87,7 @@ NUMPY = Ops(
     where=np.where,
     unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
     pack=_numpy_pack,
+    matvec=lambda m, x: np.matmul(m, x[..., None])[..., 0],
 )
 
 
@@ -104,4 +110,5 @@ def casadi_ops() -> Ops:
         where=ca.if_else,
         unpack=lambda x: [x[i] for i in range(x.shape[0])],
         pack=lambda components: ca.vertcat(*components),
+        matvec=lambda m, x: ca.mtimes(ca.DM(m), x),
     )

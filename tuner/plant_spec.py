@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import plants
-from plants.contract import check_plant
+from plants.contract import check_plant, describe_exception
 from plants.linear import LinearPlant
 from tuner.errors import SpecError
 from tuner.reader import Node
@@ -124,25 +124,23 @@ def _load_class(node: Node, base_dir: Path) -> type:
     module_name, class_name = target.split(":")
     folders = [str(base_dir.resolve()), str(Path.cwd())]
     saved = list(sys.path)
-    sys.path[:0] = [f for f in dict.fromkeys(folders) if f not in sys.path]
+    sys.path[:0] = list(dict.fromkeys(folders))
     importlib.invalidate_caches()
     try:
         module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name is not None and (module_name + ".").startswith(exc.name + "."):
-            raise node.fail(f"no module named {exc.name!r} (looked in {folders[0]}, the "
-                            "working directory and the installed packages)") from None
-        raise node.fail(f"importing {module_name!r} raised ModuleNotFoundError: {exc}") \
-            from None
     except Exception as exc:  # the user's code: report whatever its import raised
-        raise node.fail(f"importing {module_name!r} raised {type(exc).__name__}: {exc}") \
-            from None
+        missing = isinstance(exc, ModuleNotFoundError) and exc.name is not None and (
+            module_name + ".").startswith(exc.name + ".")
+        raise node.fail(
+            f"no module named {exc.name!r} (looked in {folders[0]}, the working "
+            "directory and the installed packages)" if missing else
+            f"importing {module_name!r} raised {describe_exception(exc)}") from None
     finally:
         sys.path[:] = saved
     cls = getattr(module, class_name, None)
     if cls is None:
-        raise node.fail(f"module {module_name!r} ({module.__file__}) has no class "
-                        f"{class_name!r}")
+        where = getattr(module, "__file__", None) or "a namespace package"
+        raise node.fail(f"module {module_name!r} ({where}) has no class {class_name!r}")
     if not isinstance(cls, type):
         raise node.fail(f"{target} is not a class")
     if not dataclasses.is_dataclass(cls):

@@ -14,13 +14,13 @@ from typing import Any
 import numpy as np
 
 from objectives.specs import Assessment, Channel, Constraint, assess
+from plants.contract import output_names
 from tuner.controllers.loops import LoopController, mixing_name
 from tuner.controllers.fuzzy_loop import FuzzyLoop
-from plants.contract import output_names
 from tuner.controllers.pid import PIDLoop
+from tuner.plant_spec import make_plant
 from tuner.signals import Signal, sample
 from tuner.simulate import Schedule, Trace, simulate
-from tuner.plant_spec import make_plant
 from tuner.space import Parameter, Space
 from tuner.spec import LoopSpec, Spec, Tunable
 

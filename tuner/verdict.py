@@ -69,9 +69,13 @@ def verdict(problem: Problem, full: bool) -> list[ScenarioVerdict]:
     out = []
     for i, sc in enumerate(problem.spec.scenarios):
         rp = recovery_problem(problem, i)
+        unchecked = sorted({ch.signal for ch in sc.channels} - set(rp.targets)
+                           - set(problem.plant.input_names))
+        note = (f"not in the check: {', '.join(unchecked)} (plant outputs that are not "
+                "states; only rest is asked of them)",) if unchecked else ()
         if full:
             report = feasibility.check(rp)
-            out.append(ScenarioVerdict(sc.name, report.feasible, tuple(report.lines())))
+            out.append(ScenarioVerdict(sc.name, report.feasible, tuple(report.lines()) + note))
         else:
             result = feasibility.solve(rp)
             word = "feasible" if result.feasible else "infeasible"
@@ -79,5 +83,5 @@ def verdict(problem: Problem, full: bool) -> list[ScenarioVerdict]:
                 f"{word}: " + ("some input within the actuator limits meets it"
                                if result.feasible else
                                "no input within the actuator limits meets it; "
-                               "run `tuner check` for how far off it is"),)))
+                               "run `tuner check` for how far off it is"),) + note))
     return out
