@@ -27,7 +27,8 @@ import numpy as np
 
 from tuner.ops import NUMPY, Ops, casadi_ops
 
-__all__ = ["has_outputs", "output_names", "outputs", "check_plant", "describe_exception"]
+__all__ = ["has_outputs", "output_names", "outputs", "initial_output", "check_plant",
+           "describe_exception"]
 
 _ROWS = 3  # batch size of the check
 
@@ -45,6 +46,13 @@ def output_names(plant: Any) -> tuple[str, ...]:
 def outputs(plant: Any, x: Any, u: Any, ops: Ops) -> Any:
     """Measured signals of state ``x`` under input ``u``: ``(K, p)`` (the states by default)."""
     return plant.outputs(x, u, ops) if has_outputs(plant) else x
+
+
+def initial_output(plant: Any, x0: dict[str, float], name: str) -> float:
+    """Output ``name`` at the initial state ``x0`` (by state name, 0 elsewhere), zero input."""
+    x = np.array([[x0.get(state, 0.0) for state in plant.state_names]])
+    y = outputs(plant, x, np.zeros((1, len(plant.input_names))), NUMPY)
+    return float(y[0, output_names(plant).index(name)])
 
 
 def check_plant(plant: Any) -> None:

@@ -198,6 +198,45 @@ def test_tuned_pid_meets_its_spec_with_python_controls_step_info() -> None:
     assert info["SettlingTime"] <= spec["settling_time"]
 
 
+def _lp_min_time(limit: float, band: float, intervals: int = 100) -> float:
+    """Shortest horizon in which 1/(s+1)^3 comes to rest with y inside 1 +- band, inputs
+    piecewise constant on ``intervals`` and within +-limit: a linear program on the exact
+    zero-order-hold discretisation (scipy), bisected to 5 ms."""
+    from scipy.optimize import linprog
+
+    a, b, c, d = signal.tf2ss(*THIRD_ORDER)
+    rest = -np.linalg.solve(a, b)  # the equilibrium state per unit of resting input (y = u)
+
+    def reachable(horizon: float) -> bool:
+        ad, bd, *_ = signal.cont2discrete((a, b, c, d), horizon / intervals)
+        reach = np.hstack([np.linalg.matrix_power(ad, intervals - 1 - k) @ bd
+                           for k in range(intervals)])
+        result = linprog(np.zeros(intervals + 1), A_eq=np.hstack([reach, -rest]),
+                         b_eq=np.zeros(3), bounds=[(-limit, limit)] * intervals
+                         + [(1 - band, 1 + band)], method="highs")
+        return result.status == 0
+
+    low, high = 0.0, 7.0
+    while high - low > 0.005:
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if reachable(middle) else (middle, high)
+    return high
+
+
+def test_the_check_bounds_a_linear_plants_output() -> None:
+    """The feasibility check asks for y in its band (an output, not a state): its minimum
+    time to rest matches a linear program's, and an unreachable output is infeasible."""
+    from tuner import feasibility
+    from tuner.verdict import recovery_problem
+
+    problem = build(spec_module.load(CONFIG))
+    step = recovery_problem(problem, 0)
+    assert step.targets == {"y": (1.0, 0.02)}
+    assert feasibility.min_time(step) == pytest.approx(_lp_min_time(5.0, 0.02), abs=0.05)
+    weak = step.replace(input_low=np.array([-0.5]), input_high=np.array([0.5]))
+    assert not feasibility.solve(weak).feasible  # resting at y = 1 needs u = 1
+
+
 # --- plants from the user's own module ---------------------------------------------------
 
 PENDULUM = '''

@@ -12,7 +12,8 @@ equal intervals, each interval is integrated by ``substeps`` RK4 steps of
 ``plant.dynamics`` (one ``casadi.Function``, mapped over the intervals), the states
 in ``plant.state_limits`` stay strictly inside them at every node, and at the final
 time the plant is at rest (``dynamics(x_N, u_rest, d_N) = 0`` for an admissible
-``u_rest``) with every target state inside its band.
+``u_rest``) with every target state, and every target output of a plant that
+defines ``outputs(x_N, u_rest)``, inside its band.
 
 IPOPT's answer is not trusted alone. Each interval is re-integrated from its node
 on the NumPy backend with a fine RK4 step (1 ms; all intervals at once, as one
@@ -40,6 +41,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from plants.contract import has_outputs, output_names, outputs
 from tuner.ops import NUMPY, casadi_ops
 
 __all__ = [
@@ -67,7 +69,7 @@ class RecoveryProblem:
     input_low, input_high : array (m,)
         Actuator limits, units of ``plant.input_names``.
     targets : dict
-        State name -> ``(final value, tolerance)``: the state must be inside
+        State or output name -> ``(final value, tolerance)``: it must be inside
         ``value +- tolerance`` at the final time.
     horizon : float
         Time allowed, s (a spec's settling-time bound).
@@ -120,7 +122,7 @@ class RecoveryResult:
         Time-varying LQR gains about the trajectory: on interval k apply
         ``u[k] + gain[k] @ (x_actual(t[k]) - x[k])`` (clipped to the limits).
     terminal_error : float
-        Largest ``|x_N - value| / tolerance`` over the targets after the
+        Largest ``|target - value| / tolerance`` over the targets after the
         verification's correction (feasible needs <= 2); ``inf`` if a fine
         trajectory left the state limits.
     solve_time : float
@@ -221,9 +223,12 @@ def solve(problem: RecoveryProblem) -> RecoveryResult:
     centre, weight = np.zeros(n), np.zeros(n)
     for i, (value, tol) in _target_bands(problem).items():
         centre[i], weight[i] = value, 0.1 / tol
+    y_low, y_high = _output_bounds(problem)
+    rest = np.zeros(n * n_int + n)
     start = time.perf_counter()
     out = nlp.solver(x0=_initial_guess(problem, sx, su), p=np.concatenate(
-        [sx, su, [h], centre, weight, d_stages.ravel(order="F"), d_rest]), lbg=0.0, ubg=0.0,
+        [sx, su, [h], centre, weight, d_stages.ravel(order="F"), d_rest]),
+        lbg=np.concatenate([rest, y_low]), ubg=np.concatenate([rest, y_high]),
         **_variable_bounds(problem, sx, su))
     solve_time = time.perf_counter() - start
     status = nlp.solver.stats()["return_status"]
@@ -235,7 +240,7 @@ def solve(problem: RecoveryProblem) -> RecoveryResult:
     d_hold = np.repeat(d_rest[:, None], 2 * problem.substeps + 1, axis=1)
     a_end, b_end = _linearise(nlp, x_opt[-1:], u_rest[None, :], d_hold, h)
     gain = _lqr_gains(a, b, a_end[0], b_end[0], sx, su)
-    error = _verify(problem, x_opt, u_opt, a + b @ gain)
+    error = _verify(problem, x_opt, u_opt, u_rest, a + b @ gain)
     return RecoveryResult(
         feasible=status in _SUCCESS and error <= 2.0, status=status, t=t, x=x_opt,
         u=u_opt, u_rest=u_rest, gain=gain, terminal_error=error, solve_time=solve_time)
@@ -384,7 +389,9 @@ class _Transcription:
     input plus the weighted squared distance of the final state from the target
     centres (keeps the answer off the band edges). Constraints (all = 0): interval
     defects and the rate at the final node, both over the state scale. Bounds
-    carry x0, the limits and the target bands.
+    carry x0, the limits and the target bands; the outputs at the final node
+    (``outputs(x_N, u_rest)``, of a plant that defines them) follow the constraints,
+    bounded by their target bands.
     """
 
     solver: Any
@@ -420,10 +427,13 @@ def _transcribe(plant: Any, intervals: int, substeps: int) -> _Transcription:
     defects = (step.map(intervals)(x[:, :-1], us * ca.repmat(su, 1, intervals), d_stages, h)
                - x[:, 1:]) / ca.repmat(sx, 1, intervals)
     rate = plant.dynamics(x[:, -1], u_rest, d_rest, casadi_ops()) / sx
+    final_outputs = outputs(plant, x[:, -1], u_rest, casadi_ops()) if has_outputs(plant) \
+        else ca.MX(0, 1)
     effort = ca.sumsqr(us) / intervals + ca.sumsqr(weight * (x[:, -1] - centre))
     p = ca.vertcat(sx, su, h, centre, weight, ca.vec(d_stages), d_rest)
     solver = ca.nlpsol("recovery", "ipopt", {
-        "x": w, "p": p, "f": effort, "g": ca.vertcat(ca.vec(defects), rate)}, {
+        "x": w, "p": p, "f": effort,
+        "g": ca.vertcat(ca.vec(defects), rate, final_outputs)}, {
         "expand": True, "print_time": False, "ipopt": _IPOPT_OPTIONS})
     return _Transcription(solver, _interval_jacobians(step), n, m)
 
@@ -508,9 +518,29 @@ def _state_bounds(plant: Any) -> dict[int, tuple[float, float]]:
 
 
 def _target_bands(problem: RecoveryProblem) -> dict[int, tuple[float, float]]:
-    """State index -> ``(final value, tolerance)``."""
+    """State index -> ``(final value, tolerance)`` of the targets that are states."""
     names = problem.plant.state_names
-    return {names.index(name): (float(v), float(tol)) for name, (v, tol) in problem.targets.items()}
+    return {names.index(name): (float(v), float(tol)) for name, (v, tol) in problem.targets.items()
+            if name in names}
+
+
+def _output_bands(problem: RecoveryProblem) -> dict[int, tuple[float, float]]:
+    """Output index -> ``(final value, tolerance)`` of the targets that are outputs of a
+    plant with its own outputs (empty otherwise)."""
+    if not has_outputs(problem.plant):
+        return {}
+    names = output_names(problem.plant)
+    return {names.index(name): (float(v), float(tol)) for name, (v, tol) in problem.targets.items()
+            if name in names and name not in problem.plant.state_names}
+
+
+def _output_bounds(problem: RecoveryProblem) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(p,)`` of the final outputs (none for a plant whose outputs are its states)."""
+    p = len(output_names(problem.plant)) if has_outputs(problem.plant) else 0
+    low, high = np.full(p, -np.inf), np.full(p, np.inf)
+    for i, (value, tol) in _output_bands(problem).items():
+        low[i], high[i] = value - tol, value + tol
+    return low, high
 
 
 def _initial_guess(problem: RecoveryProblem, sx: np.ndarray, su: np.ndarray) -> np.ndarray:
@@ -583,7 +613,7 @@ def _riccati_step(cost: np.ndarray, a: np.ndarray, b: np.ndarray, q: np.ndarray,
     return 0.5 * (cost + cost.T), gain
 
 
-def _verify(problem: RecoveryProblem, x: np.ndarray, u: np.ndarray,
+def _verify(problem: RecoveryProblem, x: np.ndarray, u: np.ndarray, u_rest: np.ndarray,
             closed_loop: np.ndarray) -> float:
     """Largest target error / tolerance after a fine re-integration (see module docstring).
 
@@ -608,6 +638,9 @@ def _verify(problem: RecoveryProblem, x: np.ndarray, u: np.ndarray,
         deviation = a_cl @ deviation + defect
     final = x[-1] + deviation
     errors = [abs(final[i] - value) / tol for i, (value, tol) in _target_bands(problem).items()]
+    if has_outputs(plant):
+        y = outputs(plant, final[None], u_rest[None], NUMPY)[0]
+        errors += [abs(y[i] - value) / tol for i, (value, tol) in _output_bands(problem).items()]
     return max(errors, default=0.0)
 
 
@@ -648,7 +681,7 @@ def _unit(plant: Any, kind: str, name: str) -> str:
     """Unit of a state or input from ``plant.<kind>_units`` ('' when absent)."""
     units = getattr(plant, f"{kind}_units", None)
     names = getattr(plant, f"{kind}_names")
-    return units[names.index(name)] if units else ""
+    return units[names.index(name)] if units and name in names else ""
 
 
 def _format(value: float, unit: str) -> str:

@@ -17,11 +17,10 @@ import yaml
 
 import plants
 from objectives.metrics import METRICS
-from plants.contract import output_names, outputs
+from plants.contract import initial_output, output_names
 from tuner.errors import SpecError
 from tuner.controllers.fuzzy_loop import FuzzyStructure
 from tuner.fuzzy_spec import read_fuzzy
-from tuner.ops import NUMPY
 from tuner.plant_spec import PlantSpec, read_plant
 from tuner.reader import Node
 from tuner.records import plain
@@ -358,7 +357,7 @@ def _channel(signal: str, node: Node, plant: Any, x0: dict[str, float],
     relative = {"rise_time", "settling_time", "overshoot", "steady_state_error"}
     if scale is None and signal not in plant.input_names and relative & set(bounds):
         ref = references.get(signal, Signal.constant(0.0))
-        move = float(ref(np.array([1e9]))[0]) - _initial_output(plant, x0, signal)
+        move = float(ref(np.array([1e9]))[0]) - initial_output(plant, x0, signal)
         if move == 0.0:
             raise node.fail("the signal neither steps nor starts off its reference: "
                             "give 'scale' (signal units) for its relative metrics")
@@ -368,13 +367,6 @@ def _channel(signal: str, node: Node, plant: Any, x0: dict[str, float],
 def _signal_names(plant: Any) -> tuple[str, ...]:
     """What specs and costs may name: the plant's outputs and inputs."""
     return output_names(plant) + tuple(plant.input_names)
-
-
-def _initial_output(plant: Any, x0: dict[str, float], signal: str) -> float:
-    """Output ``signal`` at the initial state ``x0`` (by state name) with zero input."""
-    x = np.array([[x0.get(name, 0.0) for name in plant.state_names]])
-    y = outputs(plant, x, np.zeros((1, len(plant.input_names))), NUMPY)
-    return float(y[0, output_names(plant).index(signal)])
 
 
 def _cost(node: Node, signals: tuple[str, ...], scenarios: tuple[ScenarioSpec, ...]) -> CostTerm:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plants.contract import initial_output
 from tuner import feasibility
 from tuner.problem import Problem
 from tuner.signals import Signal, sample
@@ -36,13 +37,14 @@ def recovery_problem(problem: Problem, index: int) -> feasibility.RecoveryProble
     horizon = sc.duration
     targets = {}
     for ch in sc.channels:
-        if ch.signal not in plant.state_names:
+        if ch.signal in plant.input_names:
             continue
         ref = sc.references.get(ch.signal, Signal.constant(0.0))
         final = float(ref(np.array([sc.duration]))[0])
         if "settling_time" in ch.bounds:
             horizon = min(horizon, ch.bounds["settling_time"])
-        scale = ch.scale if ch.scale is not None else abs(final - sc.x0.get(ch.signal, 0.0))
+        scale = ch.scale if ch.scale is not None else abs(
+            final - initial_output(plant, sc.x0, ch.signal))
         targets[ch.signal] = (final, ch.band * scale)
     x0 = np.array([sc.x0.get(name, 0.0) for name in plant.state_names])
     low = np.array([problem.spec.plant.input_limits[a][0] for a in plant.input_names])
@@ -69,13 +71,9 @@ def verdict(problem: Problem, full: bool) -> list[ScenarioVerdict]:
     out = []
     for i, sc in enumerate(problem.spec.scenarios):
         rp = recovery_problem(problem, i)
-        unchecked = sorted({ch.signal for ch in sc.channels} - set(rp.targets)
-                           - set(problem.plant.input_names))
-        note = (f"not in the check: {', '.join(unchecked)} (plant outputs that are not "
-                "states; only rest is asked of them)",) if unchecked else ()
         if full:
             report = feasibility.check(rp)
-            out.append(ScenarioVerdict(sc.name, report.feasible, tuple(report.lines()) + note))
+            out.append(ScenarioVerdict(sc.name, report.feasible, tuple(report.lines())))
         else:
             result = feasibility.solve(rp)
             word = "feasible" if result.feasible else "infeasible"
@@ -83,5 +81,5 @@ def verdict(problem: Problem, full: bool) -> list[ScenarioVerdict]:
                 f"{word}: " + ("some input within the actuator limits meets it"
                                if result.feasible else
                                "no input within the actuator limits meets it; "
-                               "run `tuner check` for how far off it is"),) + note))
+                               "run `tuner check` for how far off it is"),)))
     return out
