@@ -13,7 +13,9 @@ A plant is an instance of a dataclass whose fields are its parameters, with
 - optionally ``output_names`` and ``outputs(x, u, ops)``: the signals loops
   measure. Without them the outputs are the states.
 
-Optional ``state_units``, ``input_units`` and ``disturbance_units`` label reports.
+Optional ``state_units``, ``input_units`` and ``disturbance_units`` label reports;
+an optional ``max_stable_step()`` (s) lets the spec reject a ``simulation.dt`` on
+which RK4 would make a decaying mode grow.
 Every numeric parameter may be a ``(K,)`` array (one value per row), which is how
 scenario parameter overrides run in one batch.
 """

@@ -263,6 +263,29 @@ class LinearPlant:
         _, _, _, c, d = self._matrices
         return ops.matvec(c, x) + ops.matvec(d, u)
 
+    def max_stable_step(self) -> float:
+        """Longest RK4 step, s, on which every decaying mode of the plant still decays.
+
+        Classical RK4 multiplies a mode ``exp(lambda t)`` by
+        ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` per step, ``z = h lambda``; the step
+        returned is the smallest ``h`` with ``|R(h lambda)| > 1`` over the eigenvalues
+        with a negative real part (inf if there are none). With a ``(K,)`` delay, the
+        shortest delay counts.
+        """
+        matrix = self._matrices[0]
+        if matrix.ndim == 3:
+            matrix = matrix[np.argmin(np.asarray(self.input_delay))]
+        modes = [lam for lam in np.linalg.eigvals(matrix) if lam.real < 0]
+        if not modes:
+            return math.inf
+        reach = np.linspace(0.0, 4.0, 4001)[1:]  # |z|: the region reaches at most 2.96
+        steps = []
+        for lam in modes:
+            z = reach * lam / abs(lam)
+            growth = np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+            steps.append(reach[np.argmax(growth > 1.0)] / abs(lam))
+        return float(min(steps))
+
     def failed(self, x: np.ndarray) -> np.ndarray:
         """True for each row ``(K,)`` whose state is not finite."""
         return ~np.all(np.isfinite(x), axis=-1)

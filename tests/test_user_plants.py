@@ -423,6 +423,29 @@ def test_bad_linear_plants_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture,
     assert err.startswith(f"error: {expected}") and len(err.splitlines()) == 1, err
 
 
+def test_an_rk4_step_too_long_for_the_delay_is_rejected(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture) -> None:
+    """A 10 ms delay of order 3 has poles near -464 1/s: RK4 at 10 ms blows them up."""
+    plant = LinearPlant.from_transfer_function(*THIRD_ORDER, input_delay=0.01, pade_order=3)
+    longest = plant.max_stable_step()
+    lag = LinearPlant.from_transfer_function([1.0], [0.1, 1.0])  # pole -10 1/s
+    assert lag.max_stable_step() == pytest.approx(0.27853, abs=1e-4)  # RK4 reaches -2.7853
+    x, u, d = np.ones((1, 6)), np.zeros((1, 1)), np.zeros((1, 1))
+    for h, grows in ((longest * 0.99, False), (longest * 1.02, True)):
+        z = x
+        for _ in range(3000):
+            z = rk4_step(lambda s: plant.dynamics(s, u, d, NUMPY), z, h)
+        assert (np.abs(z).max() > 1.0) == grows
+    document = yaml.safe_load(CONFIG.read_text())
+    document.pop("baseline")
+    document["plant"].update(input_delay=0.01)
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(document))
+    assert main(["validate", str(path)]) == 2
+    assert (f"simulation.dt: RK4 is unstable on the plant's fastest decaying mode at this "
+            f"step; use at most {longest:.3g} s") in capsys.readouterr().err
+
+
 def test_a_scenario_may_override_the_delay_but_not_make_one(tmp_path: Path,
                                                             capsys: pytest.CaptureFixture) -> None:
     document = yaml.safe_load(CONFIG.read_text())

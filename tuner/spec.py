@@ -203,6 +203,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
                       for n in _nonempty(root.get("scenarios")))
     _unique([s.name for s in scenarios], root.get("scenarios"), "scenario")
     dt = root.get("simulation").get("dt").number(positive=True)
+    _check_step(root.get("simulation").get("dt"), model, scenarios)
     root.get("simulation").done(("dt",))
     if controller.dt < dt * (1 - 1e-9) or abs(controller.dt / dt - round(controller.dt / dt)) > 1e-6:
         raise root.get("controller").get("dt").fail(
@@ -362,6 +363,18 @@ def _channel(signal: str, node: Node, plant: Any, x0: dict[str, float],
             raise node.fail("the signal neither steps nor starts off its reference: "
                             "give 'scale' (signal units) for its relative metrics")
     return ChannelSpec(signal, bounds, scale, band)
+
+
+def _check_step(node: Node, plant: Any, scenarios: tuple[ScenarioSpec, ...]) -> None:
+    """Reject an RK4 step that would make a decaying mode of the plant grow, for a plant
+    that knows its longest stable step (``max_stable_step()``, s; a linear plant)."""
+    if not hasattr(plant, "max_stable_step"):
+        return
+    longest = min(dataclasses.replace(plant, **sc.params).max_stable_step() for sc in scenarios)
+    if node.value > longest:
+        raise node.fail(f"RK4 is unstable on the plant's fastest decaying mode at this step; "
+                        f"use at most {longest:.3g} s (a short input delay with a high "
+                        "pade_order makes fast modes)")
 
 
 def _signal_names(plant: Any) -> tuple[str, ...]:
