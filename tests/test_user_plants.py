@@ -476,3 +476,42 @@ def test_the_readme_example_plant_keeps_the_contract(tmp_path: Path) -> None:
     path = tmp_path / "tank.yaml"
     path.write_text(yaml.safe_dump(spec))
     assert main(["validate", str(path)]) == 0
+
+
+def test_a_user_plant_with_outputs_is_measured_by_them(tmp_path: Path) -> None:
+    """A pendulum whose loop measures the bob's horizontal position l sin(theta)."""
+    with_outputs = PENDULUM + '''
+
+@dataclass(frozen=True)
+class PendulumBob(Pendulum):
+    output_names: ClassVar[tuple[str, ...]] = ("bob",)
+
+    def outputs(self, x: Any, u: Any, ops: Any) -> Any:
+        theta, _ = ops.unpack(x)
+        return ops.pack([self.l * ops.sin(theta)])
+'''
+    (tmp_path / "bob_pendulum.py").write_text(with_outputs)
+    spec = yaml.safe_load(user_spec(tmp_path, "bob_pendulum:PendulumBob").read_text())
+    spec["controller"]["loops"][0].update(measure="bob", kp=40.0, ki=20.0, kd=4.0)
+    spec["scenarios"][0].update(references={"bob": {"type": "step", "at": 0, "value": 0.2}},
+                                specs={"bob": {"overshoot": 20}})
+    spec["objective"]["cost"] = [{"metric": "itae", "signal": "bob"}]
+    path = tmp_path / "bob.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    problem = build(spec_module.load(path))
+    outcome = evaluate_outcome(problem, problem.values, "fixed")
+    theta, bob = outcome.trace.x[0, :, 0], outcome.trace.outputs[0, :, 0]
+    np.testing.assert_allclose(bob, 0.5 * np.sin(theta), rtol=1e-14)
+    assert abs(bob[-1] - 0.2) < 0.01  # the loop closed on the output, not on theta
+    paths = outcome.write_traces(tmp_path, "fixed")
+    assert paths[0].read_text().splitlines()[0] == "t,theta,omega,tau,bob,bob_ref"
+
+
+@pytest.mark.slow
+def test_shipped_linear_config_tunes_to_its_shipped_gains(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "tuner", "tune", str(CONFIG), "--out",
+                             str(tmp_path), "--quiet"], capture_output=True, text=True,
+                            cwd=ROOT, timeout=900)
+    assert result.returncode == 0, result.stdout + result.stderr  # meets its spec
+    tuned = yaml.safe_load((tmp_path / "gains.yaml").read_text())["gains"]
+    assert tuned == yaml.safe_load(TUNED.read_text())["gains"]
