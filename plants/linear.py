@@ -67,7 +67,9 @@ def pade(order: int) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class LinearPlant:
-    """Linear plant ``x' = A x + B (u(t - T) + d)``, ``y = C x + D u(t - T)``.
+    """Linear plant from the spec: state space or transfer function, optional input delay.
+
+    ``x' = A x + B (u(t - T) + d)`` and ``y = C x + D u(t - T)``.
 
     Parameters
     ----------
