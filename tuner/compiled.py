@@ -32,10 +32,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from plants.contract import has_outputs
 from tuner.errors import SpecError
 from tuner.simulate import Schedule, Trace, simulate
 
-__all__ = ["CompiledLoop", "check_backend", "compiler_available", "compile_loop", "simulator"]
+__all__ = ["CompiledLoop", "check_backend", "compiler_available", "compile_loop", "obstacle",
+           "simulator"]
 
 #: Loops the generated ``sample`` over rows (OpenMP) and samples, with failure freezing.
 DRIVER = r"""
@@ -225,25 +227,32 @@ def _build(source: str) -> ctypes.CDLL:
     return ctypes.CDLL(str(target))
 
 
-def check_backend(backend: str, controller: Any) -> None:
-    """Raise SpecError if ``simulation.backend: compiled`` cannot be had for ``controller``."""
-    if backend != "compiled":
-        return
+def obstacle(plant: Any, controller: Any) -> str | None:
+    """Why this closed loop cannot be compiled, or None if it can."""
     if not compiler_available():
-        raise SpecError("simulation.backend", "'compiled' needs a C compiler (cc) on the PATH")
+        return "'compiled' needs a C compiler (cc) on the PATH"
     if not controller.symbolic:
-        raise SpecError("simulation.backend",
-                        "'compiled' needs every loop on the CasADi backend; fuzzy loops are not")
+        return "'compiled' needs every loop on the CasADi backend; fuzzy loops are not"
+    if has_outputs(plant) or type(plant).__module__.split(".")[0] != "plants":
+        return ("'compiled' runs the shipped plants whose outputs are their states and "
+                "whose failure is their state_limits; this plant runs on numpy")
+    return None
+
+
+def check_backend(backend: str, plant: Any, controller: Any) -> None:
+    """Raise SpecError if ``simulation.backend: compiled`` cannot be had."""
+    reason = obstacle(plant, controller)
+    if backend == "compiled" and reason is not None:
+        raise SpecError("simulation.backend", reason)
 
 
 def simulator(problem: Any, backend: str) -> Callable[..., Trace]:
     """The simulation function for ``backend`` (``"auto"``, ``"numpy"`` or ``"compiled"``).
 
-    ``auto`` compiles when a C compiler is present and every loop of the
-    controller has a CasADi form (``controller.symbolic``), and otherwise runs on
-    NumPy; ``compiled`` was checked by ``check_backend`` when the problem was built.
+    ``auto`` compiles when nothing stands in the way (``obstacle``) and otherwise
+    runs on NumPy; ``compiled`` was checked by ``check_backend`` when the problem
+    was built.
     """
-    possible = compiler_available() and problem.controller.symbolic
-    if backend == "numpy" or (backend == "auto" and not possible):
+    if backend == "numpy" or obstacle(problem.plant, problem.controller) is not None:
         return simulate
     return compile_loop(problem).simulate

@@ -2,9 +2,11 @@
 
 The plant and controller formulas are the ones ``tuner.simulate`` runs on NumPy,
 evaluated here with ``casadi_ops()``. The closed-loop state is ``z = [x; s]``: the
-plant state ``x`` (n,) followed by the controller state ``s``. One sample maps::
+plant state ``x`` (n,) followed by the controller state ``s`` (and, for a plant
+with outputs of its own, the input held over the last interval, which the outputs
+may feed through). One sample maps::
 
-    u_k, s_{k+1} = controller.step(p, s_k, y_k, r_k)        y_k = x_k[measured]
+    u_k, s_{k+1} = controller.step(p, s_k, y_k, r_k)    y_k = outputs(x_k, u_{k-1})[measured]
     x_{k+1}      = RK4^substeps(x_k; u_k held, d_k)
 
 which is exactly one iteration of ``tuner.simulate.simulate`` (without the failure
@@ -20,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from plants.contract import has_outputs, outputs
 from tuner.ops import casadi_ops
 from tuner.problem import Problem
 from tuner.simulate import rk4_step
@@ -96,10 +99,15 @@ def closed_loop(problem: Problem, plant: Any | None = None,
     params = controller.prepare({name: p[i] for i, name in enumerate(names)})
     x = ca.SX.sym("x", n)
     r = ca.SX.sym("r", n_loops)
-    y = ca.vertcat(*[x[int(i)] for i in problem.measured])
-    s0 = controller.initial_state(y, r, ops)
+    # a plant with outputs of its own is measured under the input held before the sample
+    m = len(plant.input_names)
+    held = ca.SX.sym("u_held", m) if has_outputs(plant) else ca.SX(0, 1)
+    measured = outputs(plant, x, held if held.numel() else ca.SX(m, 1), ops)
+    y = ca.vertcat(*[measured[int(i)] for i in problem.measured])
     free, free_names = ([], []) if plant_symbols is None else ([plant_symbols], ["q"])
-    initial = ca.Function("initial", [x, p, r, *free], [ca.vertcat(x, s0)],
+    y0 = ca.substitute(y, held, ca.SX.zeros(held.shape)) if held.numel() else y
+    s0 = controller.initial_state(y0, r, ops)
+    initial = ca.Function("initial", [x, p, r, *free], [ca.vertcat(x, s0, ca.SX.zeros(held.shape))],
                           ["x0", "p", "r0", *free_names], ["z0"])
 
     s = ca.SX.sym("s", s0.shape[0])
@@ -109,7 +117,8 @@ def closed_loop(problem: Problem, plant: Any | None = None,
     x_next = x
     for j in range(substeps):
         x_next = rk4_step(lambda q, j=j: plant.dynamics(q, u, d[:, j], ops), x_next, h)
-    z = ca.vertcat(x, s)
-    sample = ca.Function("sample", [z, p, r, d, *free], [ca.vertcat(x_next, s_next), u],
+    z = ca.vertcat(x, s, held)
+    z_next = ca.vertcat(x_next, s_next, u if held.numel() else ca.SX(0, 1))
+    sample = ca.Function("sample", [z, p, r, d, *free], [z_next, u],
                          ["z", "p", "r", "d", *free_names], ["z_next", "u"])
     return ClosedLoop(sample, initial, names, n)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from plants.contract import units as signal_units
 from tuner.controllers.fuzzy_loop import VARIABLES, FuzzyLoop
 from tuner.errors import SpecError
 from tuner.outcome import Outcome
@@ -83,8 +84,7 @@ def _layout(problem: Problem) -> list[dict[str, Any]]:
         for (scenario, signal), ch in problem.channels().items():
             if scenario != sc.name:
                 continue
-            units = (problem.plant.input_units if ch.kind == "input"
-                     else problem.plant.state_units)
+            units = signal_units(problem.plant, "input" if ch.kind == "input" else "output")
             entry: dict[str, Any] = {"signal": signal, "kind": ch.kind, "unit": units[ch.column],
                                      "bounds": bounds.get((scenario, signal), {})}
             if ch.kind == "input":

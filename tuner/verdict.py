@@ -13,9 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plants.contract import initial_output
 from tuner import feasibility
 from tuner.problem import Problem
-from tuner.signals import Signal
+from tuner.signals import Signal, sample
 
 __all__ = ["ScenarioVerdict", "recovery_problem", "verdict"]
 
@@ -36,21 +37,21 @@ def recovery_problem(problem: Problem, index: int) -> feasibility.RecoveryProble
     horizon = sc.duration
     targets = {}
     for ch in sc.channels:
-        if ch.signal not in plant.state_names:
+        if ch.signal in plant.input_names:
             continue
         ref = sc.references.get(ch.signal, Signal.constant(0.0))
         final = float(ref(np.array([sc.duration]))[0])
         if "settling_time" in ch.bounds:
             horizon = min(horizon, ch.bounds["settling_time"])
-        scale = ch.scale if ch.scale is not None else abs(final - sc.x0.get(ch.signal, 0.0))
+        scale = ch.scale if ch.scale is not None else abs(
+            final - initial_output(plant, sc.x0, ch.signal))
         targets[ch.signal] = (final, ch.band * scale)
     x0 = np.array([sc.x0.get(name, 0.0) for name in plant.state_names])
     low = np.array([problem.spec.plant.input_limits[a][0] for a in plant.input_names])
     high = np.array([problem.spec.plant.input_limits[a][1] for a in plant.input_names])
 
     def disturbance(t: np.ndarray) -> np.ndarray:
-        return np.stack([sc.disturbances.get(d, Signal.constant(0.0))(t)
-                         for d in plant.disturbance_names], axis=-1)
+        return sample(sc.disturbances, plant.disturbance_names, t)
 
     return feasibility.RecoveryProblem(plant=plant, x0=x0, input_low=low, input_high=high,
                                        targets=targets, horizon=horizon,

@@ -13,6 +13,7 @@ baselines:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from tuner.reader import Node
 
@@ -57,7 +58,7 @@ class BaselineOptions:
     lqr: LQROptions | None
 
 
-def read_baselines(node: Node, plant_cls: type) -> BaselineOptions:
+def read_baselines(node: Node, plant: Any) -> BaselineOptions:
     """Read the ``baselines:`` mapping (every key optional)."""
     relay = node.get("relay", {})
     relay_options = RelayOptions(
@@ -75,9 +76,9 @@ def read_baselines(node: Node, plant_cls: type) -> BaselineOptions:
     lqr_options = None
     if node.has("lqr"):
         lqr = node.get("lqr")
-        q = _weights(lqr.get("Q", {}), plant_cls.state_names, positive=False)
-        r = _weights(lqr.get("R"), plant_cls.input_names, positive=True)
-        missing = [name for name in plant_cls.input_names if name not in r]
+        q = _weights(lqr.get("Q", {}), plant.state_names, positive=False)
+        r = _weights(lqr.get("R"), plant.input_names, positive=True)
+        missing = [name for name in plant.input_names if name not in r]
         if missing:
             raise lqr.get("R").fail(f"every input needs a positive weight; missing: "
                                     f"{', '.join(missing)}")
