@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from tuner.errors import SpecError
+from tuner.executors import EXECUTORS
 
 __all__ = ["main"]
 
@@ -119,12 +120,56 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    from tuner.checkpoint import sigterm_as_interrupt
+    from tuner.executors import open_executor, override
     from tuner.outcome import evaluate_outcome
-    from tuner.records import new_run_dir
     from tuner.tune import reference_outcomes, tune, write_records
-    from tuner.verdict import verdict
 
     started = time.perf_counter()
+    if args.resume:
+        from tuner.checkpoint import resume
+
+        problem, journal = resume(Path(args.resume), args)
+        out = Path(args.resume)
+    else:
+        begun = _new_run(args)
+        if isinstance(begun, int):
+            return begun
+        problem, journal, out = begun
+    seed, budget, name = journal.start.seed, journal.start.budget, journal.start.optimiser
+    executor = override(problem.spec.optimiser.executor, args.executor, args.workers,
+                        args.address)
+    _say(args, f"tuning {problem.space.dim} parameters with {name}, budget {budget} "
+               f"simulations, seed {seed}, {executor.name} executor -> {out}")
+    with sigterm_as_interrupt(), open_executor(problem.spec, executor) as pool:
+        found = tune(problem, out, budget, seed, name, journal.start.options, args.quiet,
+                     pool, journal)
+    check_lines = journal.start.check
+    tuned = evaluate_outcome(problem, found.best, "tuned")
+    outcomes = reference_outcomes(problem) + [tuned]
+    run = {"run_id": out.name, "optimiser": name, "seed": seed, "budget": budget,
+           "nfev": found.result.nfev, "nit": found.result.nit,
+           "message": found.result.message, "interrupted": found.interrupted,
+           "wall_time_s": round(time.perf_counter() - started, 3)}
+    write_records(problem, out, outcomes, run, check_lines, found.best,
+                  f"tuned by `tuner tune {args.spec or journal.start.source}` ({name}, "
+                  f"seed {seed}, {found.result.nfev} simulations)")
+    _print_constraints(tuned)
+    print(f"{'interrupted: best so far' if found.interrupted else 'done'} in "
+          f"{run['wall_time_s']:.1f} s: tuned controller "
+          f"{'meets every constraint' if tuned.feasible else 'does NOT meet the spec'}; "
+          f"records in {out}")
+    return EXIT_OK if tuned.feasible else EXIT_NOT_MET
+
+
+def _new_run(args: argparse.Namespace):
+    """A new run's problem, journal and folder; or the exit status if the check says no."""
+    from tuner.checkpoint import CHECKPOINT, Journal, RunStart
+    from tuner.records import new_run_dir
+    from tuner.verdict import verdict
+
+    if args.spec is None:
+        raise SpecError("tune", "expected a SPEC file, or --resume RUN")
     problem = _load(args.spec)
     spec = problem.spec
     seed = spec.seed if args.seed is None else args.seed
@@ -137,7 +182,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if name not in OPTIMISERS:
         raise SpecError("--optimiser", f"unknown optimiser {name!r}; known: "
                         + ", ".join(OPTIMISERS))
-    check_lines = []
+    check_lines: list[str] = []
     if not args.skip_check:
         _say(args, "checking feasibility (any controller within the actuator limits) ...")
         verdicts = verdict(problem, full=False)
@@ -150,24 +195,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
             return EXIT_NOT_MET
     out = Path(args.out) if args.out else new_run_dir(Path("results"), spec.name)
     out.mkdir(parents=True, exist_ok=True)
-    _say(args, f"tuning {problem.space.dim} parameters with {name}, budget {budget} "
-               f"simulations, seed {seed} -> {out}")
-    found = tune(problem, out, budget, seed, name, options, args.quiet)
-    tuned = evaluate_outcome(problem, found.best, "tuned")
-    outcomes = reference_outcomes(problem) + [tuned]
-    run = {"run_id": out.name, "optimiser": name, "seed": seed, "budget": budget,
-           "nfev": found.result.nfev, "nit": found.result.nit,
-           "message": found.result.message, "interrupted": found.interrupted,
-           "wall_time_s": round(time.perf_counter() - started, 3)}
-    write_records(problem, out, outcomes, run, check_lines, found.best,
-                  f"tuned by `tuner tune {args.spec}` ({name}, seed {seed}, "
-                  f"{found.result.nfev} simulations)")
-    _print_constraints(tuned)
-    print(f"{'interrupted: best so far' if found.interrupted else 'done'} in "
-          f"{run['wall_time_s']:.1f} s: tuned controller "
-          f"{'meets every constraint' if tuned.feasible else 'does NOT meet the spec'}; "
-          f"records in {out}")
-    return EXIT_OK if tuned.feasible else EXIT_NOT_MET
+    source = str(spec.source.resolve()) if spec.source else None
+    start = RunStart(spec.source.read_text() if spec.source else "", source, seed, budget,
+                     name, options, check_lines)
+    return problem, Journal(out / CHECKPOINT, start), out
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -215,13 +246,19 @@ _QUIET = (("--quiet",), {"action": "store_true", "help": "print only the result"
 
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
     "tune": (cmd_tune, "search the controller's parameters and write gains and a report", [
-        _SPEC,
+        (("spec",), {"nargs": "?", "help": "YAML spec file (not with --resume)"}),
+        (("--resume",), {"metavar": "RUN", "help": "continue the interrupted run in RUN"}),
         (("--budget",), {"type": int, "metavar": "N", "help": "simulations (candidates)"}),
         (("--seed",), {"type": int, "metavar": "S", "help": "random seed (default: the spec's)"}),
         (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead"}),
         _OUT,
         (("--force",), {"action": "store_true", "help": "tune even if the check says infeasible"}),
         (("--skip-check",), {"action": "store_true", "help": "do not run the feasibility check"}),
+        (("--executor",), {"choices": EXECUTORS, "help": "where the simulations run "
+                                                         "(default: the spec's, else serial)"}),
+        (("--workers",), {"type": int, "metavar": "N", "help": "worker processes "
+                                                             "(processes, dask LocalCluster)"}),
+        (("--address",), {"metavar": "ADDR", "help": "dask scheduler, e.g. tcp://host:8786"}),
         _QUIET]),
     "evaluate": (cmd_evaluate, "score a gains file against the spec; write metrics and traces", [
         _SPEC, (("--gains",), {"required": True, "metavar": "FILE", "help": "gains YAML"}),

@@ -18,6 +18,7 @@ import yaml
 import plants
 from objectives.metrics import METRICS
 from tuner.errors import SpecError
+from tuner.executors import ExecutorSpec, read_executor
 from tuner.controllers.fuzzy_loop import FuzzyStructure
 from tuner.fuzzy_spec import read_fuzzy
 from tuner.reader import Node
@@ -134,12 +135,13 @@ class StageSpec:
 
 @dataclass(frozen=True)
 class OptimiserSpec:
-    """Optimiser name, budget in simulations (candidates), options, and stages."""
+    """Optimiser name, budget in simulations (candidates), options, stages, executor."""
 
     name: str
     budget: int
     options: dict[str, Any]
     stages: tuple[StageSpec, ...] = ()
+    executor: ExecutorSpec = ExecutorSpec()
 
 
 @dataclass(frozen=True)
@@ -423,8 +425,9 @@ def _optimiser(node: Node) -> OptimiserSpec:
         stages.append(StageSpec(share, patterns))
     if stages and abs(sum(s.share for s in stages) - 1.0) > 1e-9:
         raise node.get("stages").fail("the stages' shares must add up to 1")
+    executor = read_executor(node.get("executor", "serial"))
     node.done()
-    return OptimiserSpec(name, budget, options, tuple(stages))
+    return OptimiserSpec(name, budget, options, tuple(stages), executor)
 
 
 def _reference(node: Node, base_dir: Path, label: str) -> CompareSpec:

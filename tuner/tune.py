@@ -2,7 +2,8 @@
 
 Every generation appends a line to ``history.jsonl`` and rewrites ``best.yaml``
 (the best gains so far), so an interrupted run (Ctrl-C) keeps its best result;
-the records are then written for that best-so-far.
+the records are then written for that best-so-far. With a `Journal` it also
+rewrites the resumable ``checkpoint.json`` (see `tuner.checkpoint`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ import numpy as np
 import yaml
 
 from objectives.specs import INFEASIBLE
+from tuner.checkpoint import Journal
 from tuner.errors import SpecError
+from tuner.executors import Executor
 from tuner.optimisers import OptimizeResult, get_optimiser
 from tuner.outcome import Outcome, evaluate_outcome
 from tuner.problem import Problem, build
@@ -45,19 +48,24 @@ class TuneResult:
 
 
 def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str,
-         options: dict[str, Any], quiet: bool) -> TuneResult:
+         options: dict[str, Any], quiet: bool, executor: Executor | None = None,
+         journal: Journal | None = None) -> TuneResult:
     """Search the problem's space, journaling each generation into ``run_dir``.
 
     With ``optimiser.stages`` in the spec the budget is split into stages, each
     searching some parameters from the best values found so far (the start of
     each stage is evaluated, so a later stage never loses what an earlier found).
+    ``executor`` simulates the batches (default: in this process); ``journal``
+    checkpoints every generation, and replays the calls of a resumed run.
     """
     if problem.space.dim == 0:
         raise SpecError("controller", "nothing to tune: no parameter has bounds")
     minimize = get_optimiser(optimiser)
     rng = np.random.default_rng(seed)
     history = run_dir / "history.jsonl"
-    start = time.perf_counter()
+    executor = executor or Executor()
+    resumed = journal.generations if journal else 0
+    start = time.perf_counter() - (journal.wall_time_s if journal else 0.0)
     current = {**problem.values, **_decoded(problem.space, problem.space.start())}
     stages = problem.spec.optimiser.stages or (StageSpec(1.0, None),)
     done = {"nfev": 0, "nit": 0}
@@ -73,6 +81,8 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
         def callback(r: OptimizeResult, sub: Space = sub, latest: dict = latest,
                      index: int = index) -> None:
             latest["result"] = r
+            if done["nit"] + r.nit <= resumed:  # replayed: already in history.jsonl
+                return
             best = {**current, **_decoded(sub, r.x)}
             feasible = bool(r.fun < INFEASIBLE)
             append_history(history, {"generation": done["nit"] + r.nit, "stage": index,
@@ -86,14 +96,21 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
                 print(f"  gen {done['nit'] + r.nit:4d}  sims {done['nfev'] + r.nfev:6d}  "
                       f"best loss {r.fun:.6g}  {'feasible' if feasible else 'infeasible'}",
                       flush=True)
+            if journal:
+                journal.save(done["nit"] + r.nit, time.perf_counter() - start)
 
+        objective = executor.objective(stage_problem)
+        if journal:
+            objective = journal.wrap(objective)
         try:
-            result = minimize(stage_problem.loss, sub.dim, max(share, 1), rng, x0=sub.start(),
+            result = minimize(objective, sub.dim, max(share, 1), rng, x0=sub.start(),
                               callback=callback, steps=sub.steps(), **options)
         except TypeError as exc:
             raise SpecError("optimiser.options", str(exc)) from None
         except KeyboardInterrupt:
             interrupted = True
+            if journal:
+                journal.save(journal.generations, time.perf_counter() - start)
             if latest["result"] is None:  # nothing found in this stage yet
                 if result is None:
                     raise
@@ -105,6 +122,8 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
         done["nit"] += result.nit
         if interrupted:
             break
+    if journal:
+        journal.save(journal.generations, time.perf_counter() - start)
     result = dataclasses.replace(result, nfev=done["nfev"], nit=done["nit"])
     return TuneResult(current, result, time.perf_counter() - start, interrupted)
 

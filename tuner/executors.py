@@ -1,0 +1,205 @@
+"""Where the candidates of a generation are simulated: in process, on local cores, on dask.
+
+An executor turns a Problem into the optimisers' batched objective
+``Z (K, dim) -> losses (K,)``:
+
+- ``serial`` evaluates the whole batch in this process (`Problem.loss`);
+- ``processes`` splits the batch into one contiguous chunk per worker of a
+  local process pool (``spawn`` context: no state is inherited by fork);
+- ``dask`` splits it the same way over the workers of a dask.distributed
+  cluster at ``address``, or of a LocalCluster on 127.0.0.1 when none is given.
+
+Each worker builds the Problem once from the resolved spec and then receives
+only the stage's space and fixed values with its rows. Every row is simulated
+independently of the others in its batch (the batched NumPy arithmetic is
+row-wise; `tests/test_executors.py` checks that losses do not depend on the
+batch size), so every executor gives bit-identical losses and the same seed the
+same result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+
+from tuner.errors import SpecError
+from tuner.reader import Node
+
+if TYPE_CHECKING:
+    from tuner.problem import Problem
+    from tuner.spec import Spec
+
+__all__ = ["EXECUTORS", "ExecutorSpec", "read_executor", "override", "Executor",
+           "open_executor"]
+
+EXECUTORS = ("serial", "processes", "dask")
+
+
+@dataclass(frozen=True)
+class ExecutorSpec:
+    """Which executor runs the simulations.
+
+    Attributes
+    ----------
+    name
+        ``serial``, ``processes`` or ``dask``.
+    workers
+        Worker processes (``processes``, or a dask LocalCluster); None: one per core.
+    address
+        Scheduler of an existing dask cluster, e.g. ``tcp://host:8786``; None
+        starts a LocalCluster on 127.0.0.1.
+    """
+
+    name: str = "serial"
+    workers: int | None = None
+    address: str | None = None
+
+
+def read_executor(node: Node) -> ExecutorSpec:
+    """``optimiser.executor``: a name, or ``{name, workers, address}``."""
+    if not node.is_mapping():
+        return ExecutorSpec(node.string(EXECUTORS))
+    name = node.get("name").string(EXECUTORS)
+    workers = node.get("workers").integer(minimum=1) if node.has("workers") else None
+    address = node.get("address").string() if node.has("address") else None
+    if address is not None and name != "dask":
+        raise node.get("address").fail("only the dask executor connects to an address")
+    if workers is not None and name == "serial":
+        raise node.get("workers").fail("the serial executor has no workers")
+    node.done()
+    return ExecutorSpec(name, workers, address)
+
+
+def override(chosen: ExecutorSpec, name: str | None, workers: int | None,
+             address: str | None) -> ExecutorSpec:
+    """The spec's executor with the command line's ``--executor``, ``--workers``, ``--address``.
+
+    A different ``--executor`` replaces the spec's choice and its options.
+    """
+    if name is not None and name != chosen.name:
+        chosen = ExecutorSpec(name)
+    result = ExecutorSpec(chosen.name, workers or chosen.workers, address or chosen.address)
+    if workers is not None and (workers < 1 or result.name == "serial"):
+        raise SpecError("--workers", "expected a positive number of workers, with the "
+                        "processes or dask executor")
+    if address is not None and result.name != "dask":
+        raise SpecError("--address", "only the dask executor connects to an address")
+    return result
+
+
+class Executor:
+    """Evaluates batches of one spec's candidates, in chunks on ``map_chunks``.
+
+    Parameters
+    ----------
+    chunks
+        Number of contiguous chunks a batch is split into (1: not split).
+    submit
+        ``submit(space, values, Z) -> future`` that evaluates rows ``Z`` of the
+        problem with that space and those fixed values; None evaluates here.
+    close
+        Releases the workers.
+    """
+
+    def __init__(self, chunks: int = 1,
+                 submit: Callable[[Any, dict[str, float], np.ndarray], Any] | None = None,
+                 close: Callable[[], None] = lambda: None) -> None:
+        self.chunks = chunks
+        self._submit = submit
+        self.close = close
+
+    def objective(self, problem: Problem) -> Callable[[np.ndarray], np.ndarray]:
+        """The batched loss of ``problem`` (a stage of the spec this executor was built for)."""
+        if self._submit is None:
+            return problem.loss
+
+        def loss(Z: np.ndarray) -> np.ndarray:
+            parts = np.array_split(Z, min(self.chunks, len(Z)))
+            futures = [self._submit(problem.space, problem.values, part) for part in parts]
+            return np.concatenate([f.result() for f in futures])
+
+        return loss
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_executor(spec: Spec, chosen: ExecutorSpec) -> Executor:
+    """Start the executor ``chosen`` for ``spec``'s problem (close it, or use ``with``)."""
+    if chosen.name == "serial":
+        return Executor()
+    workers = chosen.workers or os.cpu_count() or 1
+    if chosen.name == "processes":
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_install, initargs=(spec,))
+        return Executor(workers, lambda space, values, Z: pool.submit(
+            _chunk_loss, _INSTALLED, None, space, values, Z),
+            lambda: pool.shutdown(cancel_futures=True))
+    return _dask(spec, chosen, workers)
+
+
+def _dask(spec: Spec, chosen: ExecutorSpec, workers: int) -> Executor:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise SpecError("optimiser.executor", "dask is not installed: "
+                        "pip install 'tuner[dask]' (or 'dask[distributed]')") from None
+    if chosen.address is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+    else:
+        cluster = None
+        try:
+            client = Client(chosen.address, timeout=30)
+        except (OSError, ValueError) as exc:
+            raise SpecError("optimiser.executor.address",
+                            f"cannot reach the dask scheduler: {exc}") from None
+    chunks = max(len(client.scheduler_info()["workers"]), 1)
+    [shared] = client.scatter([spec], broadcast=True, hash=False)
+
+    def close() -> None:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+    return Executor(chunks, lambda space, values, Z: client.submit(
+        _chunk_loss, shared.key, shared, space, values, Z, pure=False), close)
+
+
+# --- in the workers ------------------------------------------------------------------------
+
+_PROBLEMS: dict[str, Problem] = {}
+_INSTALLED = "installed"
+
+
+def _install(spec: Spec) -> None:
+    """Pool initializer: build the problem once; leave Ctrl-C to the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _problem(_INSTALLED, spec)
+
+
+def _problem(key: str, spec: Spec | None) -> Problem:
+    """The problem stored under ``key`` in this worker, built from ``spec`` on first use."""
+    from tuner.problem import build
+
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = build(spec)
+    return _PROBLEMS[key]
+
+
+def _chunk_loss(key: str, spec: Spec | None, space: Any, values: dict[str, float],
+                Z: np.ndarray) -> np.ndarray:
+    """Losses of rows ``Z`` for the worker's problem with ``space`` and fixed ``values``."""
+    problem = dataclasses.replace(_problem(key, spec), space=space, values=values)
+    return problem.loss(Z)
