@@ -88,7 +88,7 @@ def read_fuzzy(node: Node, base_dir: Path) -> tuple[dict[str, Value], FuzzyStruc
         implication=node.get("implication", "min").string(("min", "product")),
         defuzzification=node.get("defuzzification", "centroid").string(
             ("centroid", "bisector", "mom")),
-        resolution=node.get("resolution", 201).integer(minimum=3))
+        resolution=node.get("resolution", 201).integer(minimum=3, maximum=100001))
     rules = _rules(node.get("rules", "generated"), first, second, out)
     tuned, mirror, step = _tuned_rules(node.get("tune_rules", False), rules, first, second,
                                        out)

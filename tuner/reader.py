@@ -100,12 +100,14 @@ class Node:
             raise self.fail(f"expected a number >= 0, got {v:g}")
         return v
 
-    def integer(self, *, minimum: int | None = None) -> int:
+    def integer(self, *, minimum: int | None = None, maximum: int | None = None) -> int:
         v = self.value
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.fail(f"expected an integer, got {_kind(v)}")
         if minimum is not None and v < minimum:
             raise self.fail(f"expected an integer >= {minimum}, got {v}")
+        if maximum is not None and v > maximum:
+            raise self.fail(f"expected an integer <= {maximum}, got {v}")
         return v
 
     def string_list(self) -> list[str]:

@@ -60,8 +60,10 @@ _KEYS = {
 }
 
 
-def read_signal(node: Node) -> Signal:
+def read_signal(node: Node, end: float = np.inf) -> Signal:
     """Read a signal: a number, a mapping with ``type``, or a list of those (summed).
+
+    ``end`` is the scenario's duration, s: a change at or after it is refused.
 
     Examples
     --------
@@ -69,7 +71,7 @@ def read_signal(node: Node) -> Signal:
     | ``{type: ramp, at: 0, slope: 0.5, duration: 2}``
     """
     if isinstance(node.value, list):
-        parts = tuple(p for item in node.elements() for p in read_signal(item).parts)
+        parts = tuple(p for item in node.elements() for p in read_signal(item, end).parts)
         if not parts:
             raise node.fail("expected at least one signal")
         return Signal(parts)
@@ -78,6 +80,8 @@ def read_signal(node: Node) -> Signal:
     kind = node.get("type").string(tuple(_KEYS))
     node.done(_KEYS[kind])
     at = node.get("at", 0.0).number(nonnegative=True)
+    if at >= end:
+        raise node.get("at").fail(f"after the scenario's end ({end:g} s)")
     value = node.get("value", 0.0).number() if "value" in _KEYS[kind] else 0.0
     slope = node.get("slope").number() if kind == "ramp" else 0.0
     if kind == "pulse":

@@ -7,6 +7,7 @@ parameter names) happens here too, so a spec that loads can be built and run.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,8 @@ LOOP_TYPES = {
     "flc": "fuzzy PD-like, PD+I or PI-like; Mamdani or Sugeno; tunable gains, sets, rules",
 }
 PID_GAINS = ("kp", "ki", "kd")
+#: Most integration steps in one scenario (1000 s at 1 ms); more would not fit in memory.
+MAX_STEPS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -192,7 +195,7 @@ def load(path: str | Path) -> Spec:
     try:
         text = path.read_text()
     except OSError as exc:
-        raise SpecError("", f"cannot read {path}: {exc.strerror}") from None
+        raise SpecError(str(path), f"cannot read: {exc.strerror}") from None
     return load_text(text, source=path)
 
 
@@ -203,8 +206,12 @@ def load_text(text: str, source: Path | None = None) -> Spec:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise SpecError("", f"not valid YAML{where}") from None
-    root = Node(document).mapping()
+        raise SpecError(str(source or "spec"), f"not valid YAML{where}") from None
+    root = Node(document)
+    if not root.is_mapping():
+        raise SpecError(str(source or "spec"), "expected a mapping of sections (plant, "
+                        f"controller, scenarios, ...), got {type(document).__name__}")
+    root.mapping()
     plant = _plant(root.get("plant"))
     plant_cls = plants.plant_class(plant.id)
     base_dir = source.parent if source is not None else Path.cwd()
@@ -221,6 +228,11 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         if controller.dt > scenario.duration:
             raise node.get("duration").fail(
                 f"shorter than the controller's sample time ({controller.dt:g} s)")
+    longest = max(s.duration for s in scenarios)
+    if longest / dt > MAX_STEPS:
+        raise root.get("simulation").get("dt").fail(
+            f"{dt:g} s gives {longest / dt:.3g} steps in a scenario of {longest:g} s; "
+            f"at most {MAX_STEPS:.0e}")
     signals = _signal_names(plant_cls, controller)
     objective = root.get("objective", {})
     cost = tuple(_cost(n, signals, scenarios) for n in objective.get("cost", []).elements())
@@ -251,9 +263,9 @@ def read_gains_file(path: Path, names: tuple[str, ...]) -> dict[str, float]:
     try:
         document = yaml.safe_load(Path(path).read_text())
     except OSError as exc:
-        raise SpecError("", f"cannot read {path}: {exc.strerror}") from None
+        raise SpecError(str(path), f"cannot read: {exc.strerror}") from None
     except yaml.YAMLError:
-        raise SpecError("", f"{path}: not valid YAML") from None
+        raise SpecError(str(path), "not valid YAML") from None
     root = Node(document, str(path)).mapping()
     out = {}
     for key, node in root.get("gains").items():
@@ -275,7 +287,8 @@ def _plant(node: Node) -> PlantSpec:
         if key not in known:
             raise SpecError(child.path, f"unknown parameter of {plant_id}; known: {', '.join(known)}")
         default = getattr(cls, key)
-        params[key] = child.string() if isinstance(default, str) else child.number()
+        params[key] = child.string() if isinstance(default, str) else \
+            child.number(positive=True)
     limits = {}
     for key, child in node.get("input_limits", {}).items():
         if key not in cls.input_names:
@@ -343,19 +356,19 @@ def _scenario(node: Node, plant_cls: type, controller: ControllerSpec) -> Scenar
     for key, child in node.get("references", {}).items():
         if key not in measured:
             raise SpecError(child.path, f"no loop measures this; measured: {', '.join(measured)}")
-        references[key] = read_signal(child)
+        references[key] = read_signal(child, duration)
     disturbances = {}
     for key, child in node.get("disturbances", {}).items():
         if key not in plant_cls.disturbance_names:
             raise SpecError(child.path, "unknown disturbance; disturbances: "
                             + ", ".join(plant_cls.disturbance_names))
-        disturbances[key] = read_signal(child)
+        disturbances[key] = read_signal(child, duration)
     params = {}
     known = plants.parameter_names(plant_cls)
     for key, child in node.get("params", {}).items():
         if key not in known or isinstance(getattr(plant_cls, key), str):
             raise SpecError(child.path, "unknown numeric plant parameter")
-        params[key] = child.number()
+        params[key] = child.number(positive=True)
     signals = _signal_names(plant_cls, controller)
     channels = []
     for key, child in node.get("specs", {}).items():
@@ -411,11 +424,7 @@ def _optimiser(node: Node) -> OptimiserSpec:
 
     name = node.get("name", "cmaes").string(tuple(OPTIMISERS))
     budget = node.get("budget", 1000).integer(minimum=1)
-    options = {}
-    for key, child in node.get("options", {}).items():
-        if not isinstance(child.value, (bool, str, int)):
-            child.number()
-        options[key] = child.value
+    options = _options(node.get("options", {}), name)
     stages = []
     for item in node.get("stages", []).elements():
         share = item.get("share").number(positive=True)
@@ -428,6 +437,55 @@ def _optimiser(node: Node) -> OptimiserSpec:
     executor = read_executor(node.get("executor", "serial"))
     node.done()
     return OptimiserSpec(name, budget, options, tuple(stages), executor)
+
+
+def _options(node: Node, optimiser: str) -> dict[str, Any]:
+    """An optimiser's options: keywords of its ``minimize``, with values it accepts."""
+    from tuner.optimisers import get_optimiser
+
+    known = [key for key, p in inspect.signature(get_optimiser(optimiser)).parameters.items()
+             if p.kind is p.KEYWORD_ONLY and key != "steps"]
+    rules = _OPTION_RULES.get(optimiser, {})
+    options = {}
+    for key, child in node.items():
+        if key not in known:
+            raise SpecError(child.path, f"unknown option of {optimiser}; known: "
+                            + ", ".join(known))
+        if key in rules:
+            options[key] = rules[key](child)
+        elif isinstance(child.value, (bool, str, int)):
+            options[key] = child.value
+        else:
+            options[key] = child.number()
+    return options
+
+
+def _fraction(node: Node, high: float, positive: bool = False) -> float:
+    """A number in ``[0, high]`` (``(0, high]`` if ``positive``)."""
+    value = node.number(positive=positive, nonnegative=True)
+    if value > high:
+        raise node.fail(f"expected a number in [0, {high:g}], got {value:g}")
+    return value
+
+
+def _mutation(node: Node) -> float | tuple[float, float]:
+    """Differential evolution's mutation constant in [0, 2), or a dither range within it."""
+    low, high = node.interval() if isinstance(node.value, list) else (node.number(),) * 2
+    if not (0 <= low and high < 2):
+        raise node.fail("expected a number in [0, 2), or [low, high] within it")
+    return low if isinstance(node.value, (int, float)) else (low, high)
+
+
+#: How each optimiser's options are read (options without a rule: any scalar).
+_OPTION_RULES: dict[str, dict[str, Any]] = {
+    "cmaes": {"popsize": lambda n: n.integer(minimum=2),
+              "sigma0": lambda n: n.number(positive=True)},
+    "de": {"popsize": lambda n: n.integer(minimum=5), "mutation": _mutation,
+           "recombination": lambda n: _fraction(n, 1.0)},
+    "nelder-mead": {"initial_simplex_scale": lambda n: _fraction(n, 0.5, positive=True),
+                    "xatol": lambda n: n.number(positive=True),
+                    "fatol": lambda n: n.number(positive=True)},
+}
 
 
 def _reference(node: Node, base_dir: Path, label: str) -> CompareSpec:
