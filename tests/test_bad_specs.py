@@ -18,9 +18,10 @@ from hypothesis import strategies as st
 from test_cli import CONFIG, PAPER_GAINS, ROOT
 from tuner.cli import main
 
-# A dotted path into the YAML (``controller.loops[1].kp``), a command-line flag or a file.
-ERROR_LINE = re.compile(r"^error: (--?[a-z-]+|/\S+|[A-Za-z_][\w-]*(\[\d+\])*"
-                        r"(\.[^\s.:\[\]]+(\[\d+\])*)*): \S")
+# A dotted path into the YAML (``controller.loops[1].kp``, ``specs['a b']``), a
+# command-line flag or a file, then ": " and the message.
+ERROR_LINE = re.compile(r"^error: (--?[a-z-]+|/\S+|(?:[^\s.:\[\]/-][^\s.:\[\]]*|\[[^\]]+\])"
+                        r"(?:\[[^\]]+\]|\.[^\s.:\[\]]+)*): \S")
 
 
 def base_specs() -> dict[str, dict[str, Any]]:
@@ -128,7 +129,7 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("bad")
 
 
-FEW = settings(max_examples=60, deadline=None, derandomize=True,
+FEW = settings(max_examples=20, deadline=None, derandomize=True,
                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 

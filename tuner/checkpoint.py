@@ -33,7 +33,7 @@ import numpy as np
 
 from tuner.errors import SpecError
 from tuner.problem import Problem, build
-from tuner.records import write_json, write_text
+from tuner.records import plain, write_text
 from tuner.spec import load_text
 
 __all__ = ["CHECKPOINT", "RunStart", "Journal", "resume", "sigterm_as_interrupt"]
@@ -153,9 +153,9 @@ class Journal:
         the run's wall time so far, s.
         """
         self.generations = generations
-        write_json(self.path, {"format": _FORMAT, "start": asdict(self.start),
-                               "generations": generations, "wall_time_s": wall_time_s,
-                               "calls": self.calls})
+        data = {"format": _FORMAT, "start": asdict(self.start), "generations": generations,
+                "wall_time_s": wall_time_s, "calls": self.calls}
+        write_text(self.path, json.dumps(plain(data), allow_nan=False) + "\n")
 
 
 def resume(run_dir: Path, args: argparse.Namespace) -> tuple[Problem, Journal]:

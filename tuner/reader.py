@@ -30,8 +30,11 @@ class Node:
         return SpecError(self.path, message)
 
     def child_path(self, key: str | int) -> str:
+        """The path of a child; a key that is not a plain word is quoted: ``specs['a b']``."""
         if isinstance(key, int):
             return f"{self.path}[{key}]"
+        if not key.isprintable() or not key or any(c in key for c in " .:[]'\""):
+            return f"{self.path}[{key!r}]"
         return f"{self.path}.{key}" if self.path else key
 
     # --- containers -----------------------------------------------------------------
