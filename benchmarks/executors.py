@@ -14,6 +14,12 @@ processes pool is started and warmed up (every worker has built the problem)
 before timing; each executor's time is the best of ``--repeats`` calls. The
 script also checks that both executors return bit-identical losses.
 
+On a shared machine the wall-clock ratio says more about the other processes than
+about tuner, so the script also prints the ratio the split can reach on free cores:
+the CPU time of the whole batch over the CPU time of one worker's chunk, both
+measured in this process (``time.process_time``). Every chunk pays the simulation's
+per-step Python overhead in full, so this bound is below the number of workers.
+
 This is a benchmark, not a test: it prints a table and never fails on a timing.
 The machine may be shared, so it prints the load average beside the numbers.
 """
@@ -23,6 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +42,16 @@ from tuner.problem import build  # noqa: E402
 from tuner.spec import load  # noqa: E402
 
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
+
+
+def cpu_time(fn, repeats: int) -> float:
+    """Least CPU time of this process over ``repeats`` calls of ``fn``, s."""
+    times = []
+    for _ in range(repeats):
+        start = time.process_time()
+        fn()
+        times.append(time.process_time() - start)
+    return min(times)
 
 
 def main() -> None:
@@ -52,7 +69,7 @@ def main() -> None:
     print(f"{CONFIG.name}: {problem.n_scenarios} scenarios of "
           f"{max(s.duration for s in spec.scenarios):g} s at {spec.controller.dt * 1e3:g} ms")
     print(f"{'popsize':>8} {'serial sims/s':>14} {'processes sims/s':>17} {'ratio':>6} "
-          f"{'identical':>9}")
+          f"{'free-core bound':>15} {'identical':>9}")
     with open_executor(spec, ExecutorSpec("processes", args.workers)) as pool:
         parallel = pool.objective(problem)
         parallel(np.tile(start, (args.workers, 1)))  # every worker has built the problem
@@ -60,8 +77,11 @@ def main() -> None:
             Z = np.clip(start + 0.3 * rng.standard_normal((k, problem.space.dim)), 0.0, 1.0)
             t_serial, serial_losses = best_time(lambda: problem.loss(Z), args.repeats)
             t_pool, pool_losses = best_time(lambda: parallel(Z), args.repeats)
+            chunk = Z[: -(-k // args.workers)]
+            bound = cpu_time(lambda: problem.loss(Z), args.repeats) / cpu_time(
+                lambda: problem.loss(chunk), args.repeats)
             print(f"{k:8d} {k / t_serial:14.1f} {k / t_pool:17.1f} {t_serial / t_pool:6.2f} "
-                  f"{str(np.array_equal(serial_losses, pool_losses)):>9}")
+                  f"{bound:15.2f} {str(np.array_equal(serial_losses, pool_losses)):>9}")
     print(f"processes: {args.workers} workers (target: ratio >= 1.7 on 2 cores); "
           f"load average {os.getloadavg()[0]:.2f} after")
 

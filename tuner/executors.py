@@ -5,7 +5,9 @@ An executor turns a Problem into the optimisers' batched objective
 
 - ``serial`` evaluates the whole batch in this process (`Problem.loss`);
 - ``processes`` splits the batch into one contiguous chunk per worker of a
-  local process pool (``spawn`` context: no state is inherited by fork);
+  local process pool (``spawn`` context: forking a parent that has started
+  threads, as NumPy's and CasADi's libraries may, is unsafe, and spawn behaves
+  the same on every platform);
 - ``dask`` splits it the same way over the workers of a dask.distributed
   cluster at ``address``, or of a LocalCluster on 127.0.0.1 when none is given.
 
@@ -95,7 +97,7 @@ def override(chosen: ExecutorSpec, name: str | None, workers: int | None,
 
 
 class Executor:
-    """Evaluates batches of one spec's candidates, in chunks on ``map_chunks``.
+    """Evaluates batches of one spec's candidates, split into contiguous chunks.
 
     Parameters
     ----------

@@ -209,8 +209,9 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         raise SpecError(str(source or "spec"), f"not valid YAML{where}") from None
     root = Node(document)
     if not root.is_mapping():
+        got = "an empty document" if document is None else f"a {type(document).__name__}"
         raise SpecError(str(source or "spec"), "expected a mapping of sections (plant, "
-                        f"controller, scenarios, ...), got {type(document).__name__}")
+                        f"controller, scenarios, ...), got {got}")
     root.mapping()
     plant = _plant(root.get("plant"))
     plant_cls = plants.plant_class(plant.id)
