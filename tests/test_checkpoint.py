@@ -49,10 +49,11 @@ def test_a_replay_that_asks_for_other_rows_is_refused(tmp_path: Path) -> None:
         changed.wrap(sphere)(np.full((2, 4), 0.25))
 
 
-def resumable_spec(tmp_path: Path) -> Path:
-    """Two stages, 2 s scenarios, 12 generations of 8: a run of a few seconds."""
+def resumable_spec(tmp_path: Path, name: str = "cmaes", budget: int = 96,
+                   options: dict | None = None) -> Path:
+    """Two stages, 2 s scenarios; with CMA-ES 12 generations of 8, a run of a few seconds."""
     spec = small_spec(tmp_path, optimiser={
-        "name": "cmaes", "budget": 96, "options": {"popsize": 8},
+        "name": name, "budget": budget, "options": {"popsize": 8} if options is None else options,
         "stages": [{"share": 0.5, "parameters": ["tilt.*"]}, {"share": 0.5}]})
     text = spec.read_text().replace("duration: 3", "duration: 2")
     spec.write_text(text)
@@ -139,3 +140,20 @@ def test_resume_refuses_a_changed_run_and_a_folder_without_checkpoint(tmp_path: 
     assert "cannot read the checkpoint" in capsys.readouterr().err
     assert main(["tune"]) == 2
     assert "expected a SPEC file, or --resume RUN" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, options", [("de", {"popsize": 8}), ("nelder-mead", {})])
+def test_every_optimiser_resumes_after_sigkill(tmp_path: Path, name: str, options: dict) -> None:
+    spec = resumable_spec(tmp_path, name, 48, options)
+    main(["tune", str(spec), "--out", str(tmp_path / "whole"), "--skip-check", "--quiet"])
+    out = tmp_path / "killed"
+    proc = start_tune(spec, out)
+    wait_for_generations(proc, out, 3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert not (out / "gains.yaml").exists()
+    main(["tune", "--resume", str(out), "--quiet"])
+    assert gains(out) == gains(tmp_path / "whole")
+    assert (out / "history.jsonl").read_text().count("\n") == \
+        (tmp_path / "whole" / "history.jsonl").read_text().count("\n")
