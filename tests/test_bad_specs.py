@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from test_cli import CONFIG, PAPER_GAINS, ROOT
@@ -247,3 +247,16 @@ def test_a_sample_through_the_real_command(index: int, folder: Path) -> None:
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.splitlines() == [result.stderr.strip()]
     assert result.stderr.startswith(f"error: {expected}")
+
+
+@pytest.mark.slow
+@settings(FEW, max_examples=25, derandomize=False,
+          suppress_health_check=[*FEW.suppress_health_check, HealthCheck.filter_too_much])
+@given(spec=mutated())
+def test_mutated_specs_that_validate_also_tune_without_traceback(spec, folder, capsys) -> None:
+    """What only a run reads (stage patterns, gains files, options in use) fails in one line too."""
+    assume(validate(spec, folder, capsys)[0] == 0)
+    status = main(["tune", str(folder / "mutated.yaml"), "--budget", "2", "--skip-check",
+                   "--executor", "serial", "--out", str(folder / "run"), "--quiet"])
+    err = capsys.readouterr().err
+    check_verdict(0 if status == 1 else status, err)
