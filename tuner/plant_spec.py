@@ -164,8 +164,8 @@ def _params(node: Node, cls: type, label: str) -> dict[str, Any]:
             out[key] = child.boolean()
         elif isinstance(default, int):
             out[key] = child.integer()
-        else:
-            out[key] = child.number()
+        else:  # a magnitude whose default is positive (a mass, a radius) must stay so
+            out[key] = child.number(positive=isinstance(default, float) and default > 0)
     return out
 
 
