@@ -55,6 +55,12 @@ objective:
     - {metric: itae, signal: x, weight: 1.0}
     - {metric: itae, signal: theta, weight: 1.0}
     - {metric: effort, signal: VL, weight: 0.001}
+  pareto:         # `tuner pareto`: the front of tracking error against voltage effort
+    itae:
+      - {metric: itae, signal: x}
+      - {metric: itae, signal: theta}
+    effort:
+      - {metric: effort, signal: VL}
 optimiser:
   name: cmaes
   budget: 3000

@@ -1,5 +1,5 @@
-"""Command line: ``tuner tune | evaluate | report | compare | export | check | linearise |
-baseline | validate | list``.
+"""Command line: ``tuner tune | evaluate | report | compare | robust | pareto | export | check |
+linearise | baseline | validate | list``.
 
 Exit status: 0 success (the spec is met), 1 the spec is not met (or is infeasible),
 2 bad input, reported as one line ``path: message`` on stderr.
@@ -193,9 +193,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     from tuner.controllers.fuzzy_loop import FuzzyLoop
     from tuner.fis import write_fis
     from tuner.records import write_text
+    from tuner.runs import load_run
 
     run = Path(args.run)
-    problem, values = _load_run(run)
+    problem, values = load_run(run)
     loops = [loop for loop in problem.controller.loops if isinstance(loop, FuzzyLoop)]
     if not loops:
         raise SpecError(str(run), "the run's controller has no fuzzy loop to export")
@@ -224,31 +225,14 @@ def _write_report(runs: list[Path], out: Path) -> int:
     return EXIT_OK
 
 
-def _load_run(run: Path):
-    """A run directory's problem (from its input.yaml) and its tuned values."""
-    import json
-
-    from tuner.problem import build
-    from tuner.spec import load_text, read_gains_file
-
-    try:
-        summary = json.loads((run / "summary.json").read_text())
-        text = (run / "input.yaml").read_text()
-    except (OSError, ValueError):
-        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
-    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
-    problem = build(load_text(text, source=source))
-    values = {**problem.values, **read_gains_file(run / "gains.yaml", tuple(problem.values))}
-    return problem, values
-
-
 def _load_controller(args: argparse.Namespace):
     """The problem and the controller to analyse: a run's, ``--gains`` on the spec's,
     or the spec's own values when it tunes nothing (None otherwise)."""
+    from tuner.runs import load_run
     from tuner.spec import read_gains_file
 
     if Path(args.spec).is_dir():
-        problem, values = _load_run(Path(args.spec))
+        problem, values = load_run(Path(args.spec))
     else:
         problem = _load(args.spec)
         values = dict(problem.values) if problem.space.dim == 0 else None
@@ -290,6 +274,47 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     command = f"tuner baseline {args.spec} --method {args.method}"
     ok = run(problem, args.method, values or dict(problem.values), x, out, command)
     return EXIT_OK if ok else EXIT_NOT_MET
+
+
+def cmd_robust(args: argparse.Namespace) -> int:
+    from tuner.robust import controllers_of, run_robust
+
+    problem, controllers, out = controllers_of(Path(args.target),
+                                               Path(args.gains) if args.gains else None)
+    samples = args.samples if args.samples is not None else (
+        problem.spec.uncertainty.samples if problem.spec.uncertainty else 0)
+    results, out = run_robust(problem, controllers, samples, Path(args.out) if args.out else out)
+    for r in results:
+        print(f"  {r.label}: meets every constraint on {100 * r.assessment.feasible.mean():.1f} % "
+              f"of {samples} sampled plants, falls on {100 * r.assessment.fell.mean():.1f} %")
+    print(f"records: {out}")
+    return EXIT_OK if results[-1].assessment.feasible.all() else EXIT_NOT_MET
+
+
+def cmd_pareto(args: argparse.Namespace) -> int:
+    from tuner.pareto import pareto_search, write_front
+    from tuner.records import new_run_dir
+    from tuner.tune import write_spec
+
+    started = time.perf_counter()
+    problem = _load(args.spec)
+    spec = problem.spec
+    seed = spec.seed if args.seed is None else args.seed
+    budget = spec.optimiser.budget if args.budget is None else args.budget
+    front = pareto_search(problem, budget, args.popsize, seed)
+    out = Path(args.out) if args.out else new_run_dir(Path("results"), f"{spec.name}-pareto")
+    write_spec(spec, out)
+    run = {"run_id": out.name, "seed": seed, "budget": budget, "popsize": args.popsize,
+           "wall_time_s": round(time.perf_counter() - started, 3)}
+    picks = write_front(problem, front, out, args.pick, run,
+                        f"`tuner pareto {args.spec}` (nsga2, seed {seed}, {front.nfev} "
+                        "simulations)")
+    print(f"{len(front.costs)} non-dominated feasible points of {front.nfev} simulations")
+    for name, i in picks.items():
+        print(f"  {name}: {front.names[0]} {front.costs[i, 0]:.6g}, {front.names[1]} "
+              f"{front.costs[i, 1]:.6g} -> {out / 'gains' / (name + '.yaml')}")
+    print(f"records: {out}")
+    return EXIT_OK if len(front.costs) else EXIT_NOT_MET
 
 
 def _print_constraints(outcome) -> None:
@@ -337,6 +362,24 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
     "compare": (cmd_compare, "set the controllers of several runs side by side in one report", [
         (("runs",), {"nargs": "+", "metavar": "RUN", "help": "run directories"}),
         (("--out",), {"required": True, "metavar": "DIR", "help": "folder for the report"})]),
+    "robust": (cmd_robust, "simulate a controller on plants sampled from the spec's "
+                           "uncertainty; report the fraction meeting each constraint", [
+        (("target",), {"metavar": "RUN|SPEC", "help": "run directory, or spec file with --gains"}),
+        (("--gains",), {"metavar": "FILE", "help": "gains YAML (with a spec file)"}),
+        (("--samples",), {"type": int, "metavar": "N",
+                          "help": "sampled plants (default: the spec's uncertainty.samples)"}),
+        (("--out",), {"metavar": "DIR", "help": "folder (default RUN, or "
+                                                "results/<name>-robust-<time>)"})]),
+    "pareto": (cmd_pareto, "search the front of the spec's two objective.pareto costs "
+                           "(NSGA-II, pymoo); write it with gains files for chosen points", [
+        _SPEC,
+        (("--budget",), {"type": int, "metavar": "N", "help": "simulations (candidates)"}),
+        (("--popsize",), {"type": int, "metavar": "P", "default": 40,
+                          "help": "candidates per generation (default 40)"}),
+        (("--seed",), {"type": int, "metavar": "S", "help": "random seed (default: the spec's)"}),
+        (("--pick",), {"type": int, "metavar": "N", "default": 0,
+                       "help": "also write gains for N points spread along the front"}),
+        _OUT]),
     "check": (cmd_check, "ask whether any admissible input can meet each scenario", [_SPEC]),
     "linearise": (cmd_linearise, "A, B, C, D at an operating point; with gains, closed-loop "
                                  "poles, loop margins and stability", [

@@ -14,7 +14,7 @@ from typing import Any, Callable
 import numpy as np
 
 import plants
-from objectives.specs import Assessment, Channel, Constraint, assess
+from objectives.specs import INFEASIBLE, Assessment, Channel, Constraint, assess
 from tuner.compiled import check_backend, simulator
 from tuner.controllers.loops import LoopController, mixing_name
 from tuner.controllers.fuzzy_loop import FuzzyLoop
@@ -23,7 +23,8 @@ from tuner.errors import SpecError
 from tuner.signals import Signal
 from tuner.simulate import Schedule, Trace, simulate
 from tuner.space import Parameter, Space
-from tuner.spec import LoopSpec, Spec, Tunable
+from tuner.spec import CostTerm, LoopSpec, Spec, Tunable
+from tuner.uncertainty import TUNING
 
 __all__ = ["Problem", "build", "REPORT_METRICS"]
 
@@ -55,6 +56,9 @@ class Problem:
         ``(L,)`` state index each loop measures.
     constraints
         Every scenario's constraints.
+    variants
+        The plants of the robust objective (``objective.robust``): ``(N + 1,)``
+        values per uncertain parameter, the nominal plant first; empty without one.
     """
 
     spec: Spec
@@ -65,6 +69,7 @@ class Problem:
     schedule: Schedule
     measured: np.ndarray
     constraints: tuple[Constraint, ...]
+    variants: dict[str, np.ndarray]
 
     @property
     def n_scenarios(self) -> int:
@@ -77,9 +82,13 @@ class Problem:
         out.update(self.space.decode(z))
         return out
 
-    def simulate(self, values: dict[str, Any]) -> Trace:
-        """Simulate K candidates (``(K,)`` arrays or scalars per parameter) on every scenario."""
-        k = _batch_size(values)
+    def simulate(self, values: dict[str, Any],
+                 plant_values: dict[str, np.ndarray] | None = None) -> Trace:
+        """Simulate K candidates (``(K,)`` arrays or scalars per parameter) on every scenario.
+
+        ``plant_values`` gives candidate k its own plant parameters (``(K,)`` each).
+        """
+        k = _batch_size({**values, **(plant_values or {})})
         s = self.n_scenarios
         rows = np.repeat(np.arange(s), k)
         params = {n: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), s)
@@ -87,8 +96,11 @@ class Problem:
         x0 = np.array([[sc.x0.get(name, 0.0) for name in self.plant.state_names]
                        for sc in self.spec.scenarios])[rows]
         schedule = dataclasses.replace(self.schedule, rows=rows)
-        return self.simulator(self._plant_rows(rows), self.controller, params, x0,
-                              self.measured, schedule)
+        plant = self._plant_rows(rows)
+        if plant_values:
+            plant = dataclasses.replace(plant, **{n: np.tile(v, s)
+                                                  for n, v in plant_values.items()})
+        return self.simulator(plant, self.controller, params, x0, self.measured, schedule)
 
     @cached_property
     def simulator(self) -> Callable[..., Trace]:
@@ -100,17 +112,33 @@ class Problem:
         """What the simulations run on: ``"numpy"`` or ``"compiled"``."""
         return "numpy" if self.simulator is simulate else "compiled"
 
+    def assess_variants(self, values: dict[str, Any], variants: dict[str, np.ndarray],
+                        extra_metrics: tuple[str, ...] = (),
+                        tightened: bool = False) -> Assessment:
+        """K candidates, each on N plant variants (``(N,)`` values per parameter).
+
+        The assessment has K N rows; row ``n * K + k`` is candidate k on variant n.
+        """
+        k = _batch_size(values)
+        n = _batch_size(variants)
+        tiled = {name: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), n)
+                 for name, v in values.items()}
+        plant = {name: np.repeat(v, k) for name, v in variants.items()}
+        return self.assess(self.simulate(tiled, plant), extra_metrics, tightened)
+
     def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = (),
-               tightened: bool = False) -> Assessment:
+               tightened: bool = False, cost: tuple[CostTerm, ...] | None = None) -> Assessment:
         """Metrics, constraints and loss for the candidates of ``trace``.
 
         ``tightened`` scores against the bounds less the spec's margin (the search
-        does); otherwise against the bounds as written.
+        does); otherwise against the bounds as written. ``cost`` replaces the
+        spec's cost terms.
         """
         k = trace.x.shape[0] // self.n_scenarios
-        channels, scenarios = self._channels(k)
+        terms = self.spec.cost if cost is None else cost
+        channels, scenarios = self._channels(k, terms)
         cost_terms = tuple((sc.name, term.signal, term.metric, term.weight)
-                           for term in self.spec.cost for sc in self.spec.scenarios
+                           for term in terms for sc in self.spec.scenarios
                            if term.scenario in (None, sc.name))
         margin = self.spec.margin if tightened else 0.0
         constraints = tuple(dataclasses.replace(c, bound=c.bound - margin * abs(c.bound))
@@ -124,12 +152,26 @@ class Problem:
         return trace, self.assess(trace, extra_metrics)
 
     def loss(self, z: np.ndarray) -> np.ndarray:
-        """The optimisers' objective: unit-cube batch ``(K, dim)`` to losses ``(K,)``."""
-        return self.assess(self.simulate(self.candidate_values(z)), tightened=True).loss
+        """The optimisers' objective: unit-cube batch ``(K, dim)`` to losses ``(K,)``.
+
+        With a robust objective, the worst or the mean loss over its plant variants;
+        a candidate is feasible only if it is feasible on every variant, so the
+        mean of one that is not is moved up by ``INFEASIBLE`` to stay behind them.
+        """
+        values = self.candidate_values(z)
+        if not self.variants:
+            return self.assess(self.simulate(values), tightened=True).loss
+        losses = self.assess_variants(values, self.variants, tightened=True).loss
+        losses = losses.reshape(-1, _batch_size(values))
+        worst = losses.max(axis=0)
+        if self.spec.robust.aggregate == "worst":
+            return worst
+        mean = losses.mean(axis=0)
+        return np.where(worst < INFEASIBLE, mean, INFEASIBLE + mean)
 
     def channels(self) -> dict[tuple[str, str], Channel]:
         """``(scenario, signal) -> Channel`` of every signal the metrics read, for K = 1."""
-        return self._channels(1)[0]
+        return self._channels(1, self.spec.cost)[0]
 
     def scenario_plant(self, index: int) -> Any:
         """The plant with scenario ``index``'s parameter overrides."""
@@ -145,8 +187,8 @@ class Problem:
             changes[name] = per_scenario[rows]
         return dataclasses.replace(self.plant, **changes)
 
-    def _channels(self, k: int) -> tuple[dict[tuple[str, str], Channel],
-                                          dict[str, tuple[slice, float]]]:
+    def _channels(self, k: int, terms: tuple[CostTerm, ...]) -> tuple[
+            dict[tuple[str, str], Channel], dict[str, tuple[slice, float]]]:
         dt = self.controller.dt
         measures = [loop.measure for loop in self.spec.controller.loops]
         channels: dict[tuple[str, str], Channel] = {}
@@ -159,7 +201,7 @@ class Problem:
             wanted = list(dict.fromkeys(
                 [ch.signal for ch in sc.channels] + measures
                 + list(self.plant.input_names)
-                + [t.signal for t in self.spec.cost if t.scenario in (None, sc.name)]))
+                + [t.signal for t in terms if t.scenario in (None, sc.name)]))
             for signal in wanted:
                 ch = given.get(signal)
                 scale = ch.scale if ch else None
@@ -224,8 +266,12 @@ def build(spec: Spec) -> Problem:
     constraints = tuple(Constraint(sc.name, ch.signal, metric, bound)
                         for sc in spec.scenarios for ch in sc.channels
                         for metric, bound in ch.bounds.items())
+    variants = {}
+    if spec.robust is not None:
+        drawn = spec.uncertainty.sample(spec.robust.samples, spec.seed, TUNING)
+        variants = {name: np.concatenate([[getattr(plant, name)], v]) for name, v in drawn.items()}
     return Problem(spec, plant, controller, Space(tuple(parameters)), values, schedule,
-                   measured, constraints)
+                   measured, constraints, variants)
 
 
 def _loop(spec: LoopSpec, dt: float) -> PIDLoop | FuzzyLoop:

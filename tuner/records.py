@@ -9,6 +9,8 @@ Non-finite numbers (a settling time that never comes) are written as JSON ``null
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import os
@@ -23,8 +25,8 @@ import numpy as np
 import yaml
 
 __all__ = [
-    "write_text", "write_bytes", "write_gains", "append_history", "write_json", "write_traces",
-    "package_versions", "new_run_dir", "plain",
+    "write_text", "write_bytes", "write_png", "write_csv", "write_gains", "append_history",
+    "write_json", "write_traces", "package_versions", "new_run_dir", "plain",
 ]
 
 
@@ -71,6 +73,23 @@ def plain(value: Any, keep_infinite: bool = False) -> Any:
 
 def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
+
+
+def write_png(path: Path, figure: Any) -> None:
+    """A matplotlib ``Figure`` as a PNG file."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    write_bytes(path, buffer.getvalue())
+
+
+def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
+    """A CSV file; floats are written exactly (shortest round-trip form; ``inf``, ``nan``)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([repr(float(v)) if isinstance(v, float) else v for v in row]
+                     for row in rows)
+    write_text(path, buffer.getvalue())
 
 
 def write_gains(path: Path, gains: dict[str, float], header: str) -> None:

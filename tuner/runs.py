@@ -31,11 +31,12 @@ import yaml
 from tuner.controllers.fuzzy_loop import VARIABLES, FuzzyLoop
 from tuner.errors import SpecError
 from tuner.outcome import Outcome
-from tuner.problem import Problem
+from tuner.problem import Problem, build
 from tuner.records import plain, write_text
+from tuner.spec import load_text, read_gains_file
 
 __all__ = ["ControllerRecord", "RunRecord", "Comparison", "report_records", "write_metrics",
-           "read_run", "compare_runs"]
+           "read_run", "compare_runs", "load_run"]
 
 _METRICS_HEADER = ("controller", "scenario", "signal", "metric", "value")
 
@@ -302,3 +303,21 @@ def compare_runs(paths: list[Path]) -> Comparison:
 
 def _same(a: dict[str, float], b: dict[str, float]) -> bool:
     return a.keys() == b.keys() and all(math.isclose(a[k], b[k], rel_tol=1e-12) for k in a)
+
+
+def load_run(run: Path) -> tuple[Problem, dict[str, float]]:
+    """A run's problem, rebuilt from its spec file as given (``input.yaml``), and every
+    parameter of its tuned controller (``gains.yaml`` over the spec's values).
+
+    The spec's relative paths (baseline gains) resolve against the original spec
+    file that ``summary.json`` names.
+    """
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+        text = (run / "input.yaml").read_text()
+    except (OSError, ValueError):
+        raise SpecError(str(run), "not a run directory (no summary.json and input.yaml)") from None
+    source = Path(summary["spec_file"]) if summary.get("spec_file") else None
+    problem = build(load_text(text, source=source))
+    return problem, {**problem.values,
+                     **read_gains_file(run / "gains.yaml", tuple(problem.values))}

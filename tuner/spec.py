@@ -24,6 +24,7 @@ from tuner.fuzzy_spec import read_fuzzy
 from tuner.reader import Node
 from tuner.records import plain
 from tuner.signals import Signal, read_signal
+from tuner.uncertainty import RobustObjective, Uncertainty, read_robust, read_uncertainty
 from tuner.values import Tunable, Value, read_value
 
 __all__ = [
@@ -167,7 +168,10 @@ class Spec:
     (``bound - margin * |bound|``) so the tuned design keeps some slack; the
     verdict always uses the bounds as written. ``backend`` is how the batched
     simulation runs (``BACKENDS``; see ``tuner.compiled``). ``baselines`` holds the
-    settings of ``tuner baseline`` (``tuner.baselines.options``).
+    settings of ``tuner baseline`` (``tuner.baselines.options``). ``uncertainty``
+    holds the uncertain plant parameters (``tuner robust``), ``robust`` the robust
+    objective built on them, and ``pareto`` the two named costs of ``tuner pareto``
+    (empty: none).
     """
 
     name: str
@@ -185,6 +189,9 @@ class Spec:
     compare: tuple[CompareSpec, ...]
     source: Path | None
     baselines: BaselineOptions
+    uncertainty: Uncertainty | None
+    robust: RobustObjective | None
+    pareto: dict[str, tuple[CostTerm, ...]]
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec as plain data (for run records)."""
@@ -233,6 +240,17 @@ def load_text(text: str, source: Path | None = None) -> Spec:
     margin = objective.get("margin", 0.0).number(nonnegative=True)
     if margin >= 1:
         raise objective.get("margin").fail("expected a fraction below 1")
+    overridden = {p: f"scenarios[{i}].params" for i, sc in enumerate(scenarios) for p in sc.params}
+    uncertainty = read_uncertainty(root.get("uncertainty"), plant_cls, plant.params, overridden) \
+        if root.has("uncertainty") else None
+    robust = read_robust(objective.get("robust"), uncertainty) \
+        if objective.has("robust") else None
+    pareto = {name: tuple(_cost(n, signals, scenarios) for n in _nonempty(terms))
+              for name, terms in objective.get("pareto", {}).items()}
+    if objective.has("pareto") and (len(pareto) != 2
+                                    or not all(name.isidentifier() for name in pareto)):
+        raise objective.get("pareto").fail("expected two costs named by letters, digits and "
+                                           "underscores, e.g. {itae: [...], effort: [...]}")
     if root.has("objective"):
         objective.done()
     baseline = _reference(root.get("baseline"), base_dir, "baseline") \
@@ -248,6 +266,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         optimiser=_optimiser(root.get("optimiser", {})),
         baseline=baseline, compare=compare, source=source,
         baselines=read_baselines(root.get("baselines", {}), plant_cls),
+        uncertainty=uncertainty, robust=robust, pareto=pareto,
     )
     root.done()
     return spec

@@ -28,9 +28,10 @@ from tuner.records import (append_history, package_versions, write_gains, write_
 from tuner.report import write_report
 from tuner.runs import report_records, write_metrics
 from tuner.space import Space
-from tuner.spec import StageSpec, load, read_gains_file
+from tuner.spec import Spec, StageSpec, load, read_gains_file
 
-__all__ = ["TuneResult", "tune", "write_records", "reference_outcomes", "SIGN_CONVENTION"]
+__all__ = ["TuneResult", "tune", "write_records", "reference_outcomes", "reference_controllers",
+           "write_spec", "SIGN_CONVENTION"]
 
 SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
                    "mix.<input>.<loop> is the weight of a loop's output in a plant input.")
@@ -131,9 +132,7 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
                   header: str) -> None:
     """``spec.yaml``, ``gains.yaml``, ``summary.json``, ``metrics.csv``, ``traces/``, then
     the report (``report.md``, ``report.html``, ``figures/``) from those records."""
-    write_text(run_dir / "spec.yaml", yaml.safe_dump(problem.spec.to_dict(), sort_keys=False))
-    if problem.spec.source is not None:
-        write_text(run_dir / "input.yaml", problem.spec.source.read_text())
+    write_spec(problem.spec, run_dir)
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
     traces = [o.write_traces(run_dir / "traces", _slug(o.label)) for o in outcomes]
@@ -146,8 +145,21 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
     write_report([run_dir], run_dir)
 
 
+def write_spec(spec: Spec, run_dir: Path) -> None:
+    """``spec.yaml`` (the resolved spec) and ``input.yaml`` (the spec file as given)."""
+    write_text(run_dir / "spec.yaml", yaml.safe_dump(spec.to_dict(), sort_keys=False))
+    if spec.source is not None:
+        write_text(run_dir / "input.yaml", spec.source.read_text())
+
+
 def reference_outcomes(problem: Problem) -> list[Outcome]:
-    """The spec's baseline and ``compare`` controllers, each evaluated on its own spec.
+    """The spec's baseline and ``compare`` controllers, each evaluated on its own spec."""
+    return [evaluate_outcome(other, values, label)
+            for other, values, label in reference_controllers(problem)]
+
+
+def reference_controllers(problem: Problem) -> list[tuple[Problem, dict[str, float], str]]:
+    """The spec's baseline and ``compare`` controllers: problem, parameters, label.
 
     A controller from another spec must face the same scenarios, so the report can
     set it beside this one.
@@ -156,13 +168,13 @@ def reference_outcomes(problem: Problem) -> list[Outcome]:
     names = [sc.name for sc in problem.spec.scenarios]
     references = [problem.spec.baseline] if problem.spec.baseline else []
     references += list(problem.spec.compare)
-    for i, item in enumerate(references):
+    for item in references:
         other = problem if item.spec is None else build(load(item.spec))
         if [sc.name for sc in other.spec.scenarios] != names:
             raise SpecError(str(item.spec), "expected the same scenarios as the tuned spec, "
                             "in order: " + ", ".join(names))
         values = {**other.values, **read_gains_file(item.gains, tuple(other.values))}
-        out.append(evaluate_outcome(other, values, item.label))
+        out.append((other, values, item.label))
     return out
 
 
