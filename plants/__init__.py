@@ -16,6 +16,7 @@ __all__ = ["PLANTS", "plant_class", "parameter_names", "describe"]
 PLANTS: dict[str, str] = {
     "balancing-robot": "plants.balancing_robot:BalancingRobot",
     "balancing-robot-printed": "plants.balancing_robot:BalancingRobotPrinted",
+    "double-pendulum-payload": "plants.double_pendulum_payload:DoublePendulumPayload",
 }
 
 

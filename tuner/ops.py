@@ -37,6 +37,11 @@ class Ops:
         Split a batch ``(K, n)`` (or a column ``(n, 1)``) into its n components.
     pack
         Inverse of ``unpack``: components back into ``(K, n)`` (or ``(n, 1)``).
+    call
+        ``call(function, inputs)``: the outputs of a CasADi SX Function of column
+        vectors. On NumPy each input is a batch ``(K, n)`` (or one point ``(n,)``)
+        and each output ``(K, rows)`` or ``(K, rows, columns)``; on CasADi it is an
+        ordinary symbolic call.
     """
 
     name: str
@@ -53,6 +58,7 @@ class Ops:
     where: Callable[[Any, Any, Any], Any]
     unpack: Callable[[Any], list]
     pack: Callable[[Sequence[Any]], Any]
+    call: Callable[[Any, Sequence[Any]], list]
 
     def clip(self, value: Any, low: Any, high: Any) -> Any:
         """Clamp ``value`` elementwise to ``[low, high]``."""
@@ -65,6 +71,12 @@ def _numpy_pack(components: Sequence[Any]) -> np.ndarray:
     for i, c in enumerate(components):
         out[..., i] = c
     return out
+
+
+def _numpy_call(function: Any, inputs: Sequence[Any]) -> list[np.ndarray]:
+    from tuner.sx_numpy import batched
+
+    return batched(function)(inputs)
 
 
 NUMPY = Ops(
@@ -82,6 +94,7 @@ NUMPY = Ops(
     where=np.where,
     unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
     pack=_numpy_pack,
+    call=_numpy_call,
 )
 
 
@@ -104,4 +117,5 @@ def casadi_ops() -> Ops:
         where=ca.if_else,
         unpack=lambda x: [x[i] for i in range(x.shape[0])],
         pack=lambda components: ca.vertcat(*components),
+        call=lambda function, inputs: function.call(list(inputs)),
     )
