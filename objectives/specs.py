@@ -64,6 +64,10 @@ class Channel:
     scale, band
         Scale of the relative metrics (signal units; None = size of the move) and
         settling band (fraction of the scale).
+    target
+        For a response: what it must settle to, ``"reference"`` or ``"final"`` (its
+        own last value: a lean held against a steady push). With ``"final"`` the
+        response metrics see the last value as the reference.
     limits
         For an input: its actuator limits ``(low, high)``.
     """
@@ -78,6 +82,7 @@ class Channel:
     scale: float | None = None
     band: float = 0.02
     limits: tuple[float, float] = (-np.inf, np.inf)
+    target: str = "reference"
 
     def metric(self, name: str, trace: Any, dt_hold: float) -> np.ndarray:
         """One metric of this channel for every candidate, ``(K,)``."""
@@ -88,7 +93,9 @@ class Channel:
             return info.function(t, u, low=self.limits[0], high=self.limits[1],
                                  dt_hold=dt_hold)
         y = trace.x[self.rows, self.window, self.column]
-        if self.reference is None:
+        if self.target == "final":
+            r = y[:, -1:]
+        elif self.reference is None:
             r = np.zeros_like(y)
         else:
             r = trace.r[self.rows, self.window, self.reference]

@@ -3,6 +3,7 @@
 A plant is a frozen dataclass of physical parameters with ``state_names``,
 ``input_names``, ``disturbance_names`` (and their ``*_units``), ``state_limits``,
 ``dynamics(x, u, d, ops)`` written once against ``tuner.ops`` and ``failed(x)``.
+An optional ``report_note`` (text) is printed in every report that uses the plant.
 """
 
 from __future__ import annotations

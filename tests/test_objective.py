@@ -62,3 +62,22 @@ def test_loss_ranks_feasible_before_violating_before_fallen() -> None:
     assert np.all(np.isfinite(a.loss))
     # a bigger violation ranks worse
     assert a.violation[3] > 0 and a.passed[3].tolist() == [True, False]
+
+
+def test_target_final_settles_to_the_signal_s_own_last_value() -> None:
+    """A lean held against a steady push: y -> 0.1 while the reference stays 0."""
+    t = np.linspace(0, 1, 101)
+    y = 0.1 * (1 - np.exp(-10 * t))
+    trace = Trace(t, y[None, :, None], np.zeros((1, 101, 1)), np.zeros((1, 101, 1)),
+                  np.array([np.inf]))
+    rows = slice(0, 1)
+    common = dict(scale=0.1, band=0.05)
+    to_reference = Channel("s", "y", rows, 0, "response", 0, slice(0, 101), **common)
+    to_final = Channel("s", "y", rows, 0, "response", 0, slice(0, 101), target="final",
+                       **common)
+    assert to_reference.metric("settling_time", trace, 0.01)[0] == np.inf
+    # Outside |y - y(1)| < 0.005 until 0.1 (e^-10 - e^-10t) < 0.005: t > 0.2997 ...
+    expected = t[np.nonzero(np.abs(y - y[-1]) >= 0.005)[0][-1] + 1]
+    assert to_final.metric("settling_time", trace, 0.01)[0] == pytest.approx(expected)
+    assert 0.29 < expected < 0.31
+    assert to_final.metric("steady_state_error", trace, 0.01)[0] == 0.0

@@ -366,3 +366,18 @@ def test_pid_law_through_controller_and_limits():
     want = np.array(want)
     np.testing.assert_allclose(u[:, 0], np.clip(0.5 * want, -1, 1), rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(u[:, 1], np.clip(2.0 * want, -1, 1), rtol=1e-13, atol=1e-14)
+
+
+def test_feedforward_is_added_before_the_limits_and_counts_for_anti_windup():
+    loop = PIDLoop("lift", 0.01, 0.0, "error", (-math.inf, math.inf))
+    ctrl = LoopController(dt=0.01, loops=(loop,), measured=("theta",), inputs=("VL", "VR"),
+                          mixing=(("VL", "lift"),), input_limits=((-10.0, 10.0),) * 2,
+                          feedforward=(8.0, 3.0))
+    params = {"lift.kp": 1.0, "lift.ki": 100.0, "lift.kd": 0.0, "mix.VL.lift": 1.0}
+    # e = 1: VL = 8 + 1 + 100 I reaches the limit 10 at sample 1 (I = 0.01) and would
+    # pass it from sample 2 on (I = 0.02), where the integral is held; VR, fed by no
+    # loop, holds its feedforward.
+    us, integrals = _run(ctrl, params, [-1.0] * 6)
+    np.testing.assert_allclose(us[:, 1], 3.0)
+    assert us[0, 0] == pytest.approx(9.0) and np.all(us[1:, 0] == 10.0)
+    np.testing.assert_allclose(integrals[2:], 0.02, atol=1e-15)

@@ -148,6 +148,7 @@ class Problem:
                 ch = given.get(signal)
                 scale = ch.scale if ch else None
                 band = ch.band if ch else 0.02
+                target = ch.target if ch else "reference"
                 if signal in self.plant.input_names:
                     a = self.plant.input_names.index(signal)
                     channels[(sc.name, signal)] = Channel(
@@ -159,7 +160,7 @@ class Problem:
                 begin = min(int(round(start / dt)), end - 2)
                 channels[(sc.name, signal)] = Channel(
                     sc.name, signal, rows, self.plant.state_names.index(signal), "response",
-                    ref, slice(begin, end), scale, band)
+                    ref, slice(begin, end), scale, band, target=target)
         return channels, scenarios
 
 
@@ -173,7 +174,8 @@ def build(spec: Spec) -> Problem:
     controller = LoopController(
         dt=cs.dt, loops=loops, measured=tuple(l.measure for l in cs.loops),
         inputs=plant.input_names, mixing=mixing,
-        input_limits=tuple(spec.plant.input_limits[a] for a in plant.input_names))
+        input_limits=tuple(spec.plant.input_limits[a] for a in plant.input_names),
+        feedforward=tuple(cs.feedforward.get(a, 0.0) for a in plant.input_names))
 
     declared: dict[str, Any] = {}
     for l in cs.loops:

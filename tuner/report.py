@@ -48,6 +48,9 @@ def markdown_report(problem: Problem, outcomes: list[Outcome], run: dict[str, An
     lines = [f"# {spec.name}: {' vs '.join(o.label for o in outcomes)}", ""]
     if spec.description:
         lines += [spec.description.strip(), ""]
+    note = getattr(problem.plant, "report_note", "")
+    if note:
+        lines += [f"**Plant parameters.** {note}", ""]
     lines += ["## Verdict", ""]
     for o in outcomes:
         met = int(o.assessment.passed[0].sum())

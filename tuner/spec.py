@@ -64,12 +64,15 @@ class LoopSpec:
 class ControllerSpec:
     """Named loops sampled every ``dt`` (s), mixed into the plant's inputs.
 
-    ``mixing[input][loop]`` is the weight of the loop's output in that input.
+    ``mixing[input][loop]`` is the weight of the loop's output in that input;
+    ``feedforward[input]`` is a constant added to it (input units), such as the
+    force that holds a payload's weight.
     """
 
     dt: float
     loops: tuple[LoopSpec, ...]
     mixing: dict[str, dict[str, Value]]
+    feedforward: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -87,13 +90,15 @@ class ChannelSpec:
 
     ``scale`` (signal units) is what relative metrics divide by; None means the size
     of the move ``|r_final - y0|``. ``band`` is the settling band as a fraction of
-    the scale.
+    the scale. ``target`` is what the signal settles to: ``reference`` or ``final``
+    (its own last value, e.g. the lean that holds a steady push).
     """
 
     signal: str
     bounds: dict[str, float]
     scale: float | None
     band: float
+    target: str = "reference"
 
 
 @dataclass(frozen=True)
@@ -305,8 +310,13 @@ def _controller(node: Node, plant_cls: type, base_dir: Path) -> ControllerSpec:
     for loop in loops:
         if not any(loop.name in row for row in mixing.values()):
             raise node.get("mixing").fail(f"loop {loop.name!r} drives no input")
+    feedforward = {}
+    for actuator, value in node.get("feedforward", {}).items():
+        if actuator not in plant_cls.input_names:
+            raise SpecError(value.path, f"unknown input; inputs: {', '.join(plant_cls.input_names)}")
+        feedforward[actuator] = value.number()
     node.done()
-    return ControllerSpec(dt, loops, mixing)
+    return ControllerSpec(dt, loops, mixing, feedforward)
 
 
 def _loop(node: Node, plant_cls: type, base_dir: Path) -> LoopSpec:
@@ -369,8 +379,11 @@ def _channel(signal: str, node: Node, plant_cls: type, x0: dict[str, float],
     bounds = {}
     scale = node.get("scale").number(positive=True) if node.has("scale") else None
     band = node.get("band", 0.02).number(positive=True)
+    target = node.get("target", "reference").string(("reference", "final"))
+    if target == "final" and signal in plant_cls.input_names:
+        raise node.get("target").fail("an input has no target; it applies to a response")
     for key, child in node.items():
-        if key in ("scale", "band"):
+        if key in ("scale", "band", "target"):
             continue
         if key not in METRICS:
             raise SpecError(child.path, f"unknown metric; metrics: {', '.join(METRICS)}")
@@ -381,12 +394,15 @@ def _channel(signal: str, node: Node, plant_cls: type, x0: dict[str, float],
         bounds[key] = child.number()
     relative = {"rise_time", "settling_time", "overshoot", "steady_state_error"}
     if scale is None and signal in plant_cls.state_names and relative & set(bounds):
+        if target == "final":
+            raise node.fail("a signal that settles to its final value needs 'scale' "
+                            "(signal units) for its relative metrics")
         ref = references.get(signal, Signal.constant(0.0))
         move = float(ref(np.array([1e9]))[0]) - x0.get(signal, 0.0)
         if move == 0.0:
             raise node.fail("the signal neither steps nor starts off its reference: "
                             "give 'scale' (signal units) for its relative metrics")
-    return ChannelSpec(signal, bounds, scale, band)
+    return ChannelSpec(signal, bounds, scale, band, target)
 
 
 def _signal_names(plant_cls: type, controller: ControllerSpec) -> tuple[str, ...]:

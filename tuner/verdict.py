@@ -4,7 +4,8 @@ Each scenario becomes an optimal-control question (``tuner.feasibility``): from 
 scenario's initial state, with the plant's actuator limits and the scenario's
 disturbances, can the plant be brought to rest with every signal that has a
 settling-time constraint inside its settling band, within that settling time
-(the scenario's duration when no settling time is constrained)?
+(the scenario's duration when no settling time is constrained)? A signal that
+settles to its own final value (``target: final``) is left free.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ def recovery_problem(problem: Problem, index: int) -> feasibility.RecoveryProble
     horizon = sc.duration
     targets = {}
     for ch in sc.channels:
-        if ch.signal not in plant.state_names:
-            continue
+        if ch.signal not in plant.state_names or ch.target == "final":
+            continue  # a signal settling to its own final value has no fixed target
         ref = sc.references.get(ch.signal, Signal.constant(0.0))
         final = float(ref(np.array([sc.duration]))[0])
         if "settling_time" in ch.bounds:

@@ -1,8 +1,9 @@
 """Several loops, each measuring one signal, mixed into the plant's inputs.
 
-The plant's input ``a`` receives ``v_a = sum_j M[a, j] u_j`` clipped to its actuator
-limits, where ``u_j`` is loop j's output and ``M[a, j]`` the mixing weight, a
-parameter named ``mix.<input>.<loop>`` (fixed or tuned like a gain). A loop's
+The plant's input ``a`` receives ``v_a = f_a + sum_j M[a, j] u_j`` clipped to its
+actuator limits, where ``u_j`` is loop j's output, ``M[a, j]`` the mixing weight, a
+parameter named ``mix.<input>.<loop>`` (fixed or tuned like a gain), and ``f_a`` a
+constant feedforward (0 unless the spec gives one). A loop's
 integrator is held while its push would deepen the saturation of its own output
 limit or of any input it feeds (clamping anti-windup across the mixing).
 """
@@ -70,6 +71,8 @@ class LoopController:
         ``(input, loop)`` pairs with a mixing weight; absent pairs are zero.
     input_limits
         ``(low, high)`` per input, input units.
+    feedforward
+        Constant added to each input before its limits, input units (default 0).
     """
 
     dt: float
@@ -78,6 +81,7 @@ class LoopController:
     inputs: tuple[str, ...]
     mixing: tuple[tuple[str, str], ...]
     input_limits: tuple[tuple[float, float], ...]
+    feedforward: tuple[float, ...] | None = None
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -146,8 +150,9 @@ class LoopController:
             partials.append(partial)
         index = {loop.name: j for j, loop in enumerate(self.loops)}
         commands, saturation = [], {}
-        for a, (name, (low, high)) in enumerate(zip(self.inputs, self.input_limits)):
-            total = 0.0
+        offsets = self.feedforward or (0.0,) * len(self.inputs)
+        for name, (low, high), offset in zip(self.inputs, self.input_limits, offsets):
+            total = offset
             for actuator, loop_name in self.mixing:
                 if actuator == name:
                     total = total + params[mixing_name(name, loop_name)] * outputs[index[loop_name]]

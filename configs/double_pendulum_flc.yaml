@@ -1,0 +1,207 @@
+name: double_pendulum_flc
+description: >
+  Seed 000 (000_0c791fa6ab605277.txt) with its hybrid fuzzy scheme: Mamdani FLCs
+  with 5 Gaussian sets on e and delta-e and the 25-rule diagonal PD-like table,
+  PD-like on the wheels, link 1 and the payload, PD+I (the fuzzy PD plus an
+  integral gain gi) on link 2, on the wheelchair-scale parameters PROPOSED in
+  shared/reference/plants.md (assumed; the seed publishes none). Scenarios,
+  limits and constraints are those of configs/double_pendulum_pdpid.yaml. As
+  there, the tuned design feeds link 2's loop into both wheel motors
+  (mix.TL.theta2, mix.TR.theta2) and has no integral on theta1; the baseline is
+  the seed's structure (PD+I on both links, theta2 only into TM) with hand-set
+  scaling gains. The search starts from scaling gains equivalent near zero to
+  the PD-PID design's start (kp = 0.69 gu ge, kd = 0.69 gu gde: 0.69 is the slope
+  of this fuzzy surface at the origin) and tunes the scaling gains and the mixing.
+  The report also shows the tuned PD-PID.
+seed: 1
+plant:
+  id: double-pendulum-payload
+  input_limits: {TL: [-150, 150], TR: [-150, 150], TM: [-300, 300], Fa: [-2215.2, 3784.8]}
+simulation:
+  dt: 0.01
+controller:
+  dt: 0.01                 # 100 Hz
+  loops:
+    - name: wheelL
+      type: flc
+      mode: pd
+      measure: deltaL
+      inference: mamdani
+      and: min
+      implication: min
+      defuzzification: centroid
+      inputs: &sets
+        e:  {sets: [NB, NS, ZE, PS, PB], shape: gaussian, spread: 0.5}
+        de: {sets: [NB, NS, ZE, PS, PB], shape: gaussian, spread: 0.5}
+      output: &triangles {sets: [NB, NS, ZE, PS, PB], shape: triangle}
+      rules: generated       # 25 rules: the diagonal PD-like table
+      tune_rules: false
+      ge: {bounds: [0.06043, 6.043], log: true, initial: 0.6043}
+      gde: {bounds: [0.006761, 0.6761], log: true, initial: 0.06761}
+      gu: {bounds: [-2000, 2000], initial: 600}
+    - name: wheelR
+      type: flc
+      mode: pd
+      measure: deltaR
+      inference: mamdani
+      and: min
+      implication: min
+      defuzzification: centroid
+      inputs: *sets
+      output: *triangles
+      rules: generated
+      tune_rules: false
+      ge: {bounds: [0.06043, 6.043], log: true, initial: 0.6043}
+      gde: {bounds: [0.006761, 0.6761], log: true, initial: 0.06761}
+      gu: {bounds: [-2000, 2000], initial: 600}
+    - name: theta1            # PD-like (gi = 0); the seed's baseline sets gi
+      type: flc
+      mode: pd+i
+      measure: theta1
+      inference: mamdani
+      and: min
+      implication: min
+      defuzzification: centroid
+      inputs: *sets
+      output: *triangles
+      rules: generated
+      tune_rules: false
+      ge: {bounds: [0.008266, 0.8266], log: true, initial: 0.08266}
+      gde: {bounds: [0.05014, 5.014], log: true, initial: 0.5014}
+      gu: {bounds: [-2000, 2000], initial: 275}
+      gi: 0
+    - name: theta2
+      type: flc
+      mode: pd+i
+      measure: theta2
+      inference: mamdani
+      and: min
+      implication: min
+      defuzzification: centroid
+      inputs: *sets
+      output: *triangles
+      rules: generated
+      tune_rules: false
+      ge: {bounds: [0.09708, 9.708], log: true, initial: 0.9708}
+      gde: {bounds: [0.008585, 0.8585], log: true, initial: 0.08585}
+      gu: {bounds: [-2000, 2000], initial: -300}
+      gi: {bounds: [-2000, 2000], initial: -373.5}
+    - name: payload
+      type: flc
+      mode: pd
+      measure: Q
+      inference: mamdani
+      and: min
+      implication: min
+      defuzzification: centroid
+      inputs: *sets
+      output: *triangles
+      rules: generated
+      tune_rules: false
+      ge: {bounds: [0.2481, 24.81], log: true, initial: 2.481}
+      gde: {bounds: [0.05581, 5.581], log: true, initial: 0.5581}
+      gu: {bounds: [500, 6000], initial: 3000}
+  mixing:
+    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -20.99}}
+    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -20.99}}
+    TM: {theta2: 1}
+    Fa: {payload: 1}
+  feedforward: {Fa: 784.8}     # mp g: the actuator carries the payload's weight
+scenarios:
+  - name: tilt
+    duration: 6
+    x0: {theta1: 0.05, Q: 0.2}
+    references: &stroke {Q: 0.2}
+    specs: &regulate
+      theta1: {scale: 0.1, band: 0.05, settling_time: 3, peak_error: 0.3}
+      theta2: {scale: 0.1, band: 0.05, settling_time: 3, peak_error: 0.3}
+      deltaL: {scale: 1, band: 0.05, settling_time: 4}
+      deltaR: {scale: 1, band: 0.05, settling_time: 4}
+      Q: {scale: 0.1, band: 0.05, settling_time: 3, peak_error: 0.03}
+      TL: {saturation_time: 0.3}
+      TR: {saturation_time: 0.3}
+      TM: {saturation_time: 0.3}
+  - name: held1
+    duration: 6
+    x0: &nominal {Q: 0.2}
+    references: *stroke
+    disturbances: {fd1: {type: step, at: 1, value: 80}}
+    specs: &lean
+      theta1: {target: final, scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.3}
+      theta2: {target: final, scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.3}
+      deltaL: {target: final, scale: 1, band: 0.05, settling_time: 4.5}
+      deltaR: {target: final, scale: 1, band: 0.05, settling_time: 4.5}
+      Q: {scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.03}
+      TL: {saturation_time: 0.3}
+      TR: {saturation_time: 0.3}
+      TM: {saturation_time: 0.3}
+  - name: held2
+    duration: 6
+    x0: *nominal
+    references: *stroke
+    disturbances: {fd2: {type: step, at: 1, value: 80}}
+    specs: *lean
+  - name: pulse1
+    duration: 6
+    x0: *nominal
+    references: *stroke
+    disturbances: {fd1: {type: pulse, at: 1, duration: 1, value: 80}}
+    specs: &recover
+      theta1: {scale: 0.1, band: 0.05, settling_time: 5, peak_error: 0.3}
+      theta2: {scale: 0.1, band: 0.05, settling_time: 5, peak_error: 0.3}
+      deltaL: {scale: 1, band: 0.05, settling_time: 5}
+      deltaR: {scale: 1, band: 0.05, settling_time: 5}
+      Q: {scale: 0.1, band: 0.05, settling_time: 5, peak_error: 0.03}
+      TL: {saturation_time: 0.3}
+      TR: {saturation_time: 0.3}
+      TM: {saturation_time: 0.3}
+  - name: pulse2
+    duration: 6
+    x0: *nominal
+    references: *stroke
+    disturbances: {fd2: {type: pulse, at: 1, duration: 1, value: 80}}
+    specs: *recover
+  - name: lift
+    duration: 6
+    x0: *nominal
+    references:    # trapezoid: 0.2 m, up 0.15 m in 1 s from t = 1 s, held
+      Q: [0.2, {type: ramp, at: 1, slope: 0.15, duration: 1}]
+    disturbances: {fd2: {type: pulse, at: 2, duration: 1, value: 80}}  # then pushed
+    specs:
+      Q: {overshoot: 5, rise_time: 1.5, settling_time: 2.5}   # from t = 1 s
+      theta1: {scale: 0.1, band: 0.05, settling_time: 5.5, peak_error: 0.3}
+      theta2: {scale: 0.1, band: 0.05, settling_time: 5.5, peak_error: 0.3}
+      deltaL: {target: final, scale: 1, band: 0.05, settling_time: 5.5}
+      deltaR: {target: final, scale: 1, band: 0.05, settling_time: 5.5}
+      TL: {saturation_time: 0.3}
+      TR: {saturation_time: 0.3}
+      TM: {saturation_time: 0.3}
+  - name: yaw
+    duration: 6
+    x0: *nominal
+    references: *stroke
+    disturbances:  # opposite 40 N forces on the two wheels for 1 s: a turning push
+      fdL: {type: pulse, at: 1, duration: 1, value: 40}
+      fdR: {type: pulse, at: 1, duration: 1, value: -40}
+    specs:
+      deltaL: {target: final, scale: 1, band: 0.05, settling_time: 4.5, peak_error: 3}
+      deltaR: {target: final, scale: 1, band: 0.05, settling_time: 4.5, peak_error: 3}
+      theta1: {scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.3}
+      theta2: {scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.3}
+      TL: {saturation_time: 0.3}
+      TR: {saturation_time: 0.3}
+objective:
+  margin: 0.03
+  cost:    # the integral of each torque and force, and the tilts' ITAE, over every scenario
+    - {metric: itae, signal: theta1, weight: 10}
+    - {metric: itae, signal: theta2, weight: 10}
+    - {metric: effort, signal: TL, weight: 0.0001}
+    - {metric: effort, signal: TR, weight: 0.0001}
+    - {metric: effort, signal: TM, weight: 0.0001}
+optimiser:
+  name: cmaes
+  budget: 512
+  options: {popsize: 32, sigma0: 0.05}
+baseline:
+  gains: gains/double_pendulum_flc_baseline.yaml
+  label: seed FLC structure (hand-set)
