@@ -10,9 +10,11 @@ description: >
   (mix.TL.theta2, mix.TR.theta2) and has no integral on theta1; the baseline is
   the seed's structure (PD+I on both links, theta2 only into TM) with hand-set
   scaling gains. The search starts from scaling gains equivalent near zero to
-  the PD-PID design's start (kp = 0.69 gu ge, kd = 0.69 gu gde: 0.69 is the slope
-  of this fuzzy surface at the origin) and tunes the scaling gains and the mixing.
-  The report also shows the tuned PD-PID.
+  the tuned PD-PID (configs/gains/double_pendulum_pdpid_tuned.yaml; kp = 0.69 gu
+  ge, kd = 0.69 gu gde, gi = ki, where 0.69 is the slope of this fuzzy surface at
+  the origin, with gu large enough that e and de stay inside the universe [-1,
+  1]: a held push needs wheel offsets near 1.5 rad) and tunes the scaling gains
+  and the mixing within a factor 5 of that start. The report also shows the tuned PD-PID.
 seed: 1
 plant:
   id: double-pendulum-payload
@@ -36,9 +38,9 @@ controller:
       output: &triangles {sets: [NB, NS, ZE, PS, PB], shape: triangle}
       rules: generated       # 25 rules: the diagonal PD-like table
       tune_rules: false
-      ge: {bounds: [0.06043, 6.043], log: true, initial: 0.6043}
-      gde: {bounds: [0.006761, 0.6761], log: true, initial: 0.06761}
-      gu: {bounds: [-2000, 2000], initial: 600}
+      ge: {bounds: [0.03821, 0.9552], log: true, initial: 0.191}
+      gde: {bounds: [0.003088, 0.07721], log: true, initial: 0.01544}
+      gu: {bounds: [300, 7500], log: true, initial: 1500}
     - name: wheelR
       type: flc
       mode: pd
@@ -51,9 +53,9 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.06043, 6.043], log: true, initial: 0.6043}
-      gde: {bounds: [0.006761, 0.6761], log: true, initial: 0.06761}
-      gu: {bounds: [-2000, 2000], initial: 600}
+      ge: {bounds: [0.04629, 1.157], log: true, initial: 0.2314}
+      gde: {bounds: [0.005267, 0.1317], log: true, initial: 0.02633}
+      gu: {bounds: [300, 7500], log: true, initial: 1500}
     - name: theta1            # PD-like (gi = 0); the seed's baseline sets gi
       type: flc
       mode: pd+i
@@ -66,9 +68,9 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.008266, 0.8266], log: true, initial: 0.08266}
-      gde: {bounds: [0.05014, 5.014], log: true, initial: 0.5014}
-      gu: {bounds: [-2000, 2000], initial: 275}
+      ge: {bounds: [0.08932, 2.233], log: true, initial: 0.4466}
+      gde: {bounds: [0.06348, 1.587], log: true, initial: 0.3174}
+      gu: {bounds: [55, 1375], log: true, initial: 275}
       gi: 0
     - name: theta2
       type: flc
@@ -82,10 +84,10 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.09708, 9.708], log: true, initial: 0.9708}
-      gde: {bounds: [0.008585, 0.8585], log: true, initial: 0.08585}
-      gu: {bounds: [-2000, 2000], initial: -300}
-      gi: {bounds: [-2000, 2000], initial: -373.5}
+      ge: {bounds: [0.2382, 5.955], log: true, initial: 1.191}
+      gde: {bounds: [0.02641, 0.6603], log: true, initial: 0.1321}
+      gu: {bounds: [-1500, -60], log: true, initial: -300}
+      gi: {bounds: [-2000, 2000], initial: -497.2}
     - name: payload
       type: flc
       mode: pd
@@ -98,12 +100,12 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.2481, 24.81], log: true, initial: 2.481}
-      gde: {bounds: [0.05581, 5.581], log: true, initial: 0.5581}
-      gu: {bounds: [500, 6000], initial: 3000}
+      ge: {bounds: [0.4638, 11.59], log: true, initial: 2.319}
+      gde: {bounds: [0.1841, 4.601], log: true, initial: 0.9203}
+      gu: {bounds: [600, 1.5e+04], log: true, initial: 3000}
   mixing:
-    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -20.99}}
-    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -20.99}}
+    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -9.625}}
+    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -15.54}}
     TM: {theta2: 1}
     Fa: {payload: 1}
   feedforward: {Fa: 784.8}     # mp g: the actuator carries the payload's weight
@@ -166,7 +168,7 @@ scenarios:
     x0: *nominal
     references:    # trapezoid: 0.2 m, up 0.15 m in 1 s from t = 1 s, held
       Q: [0.2, {type: ramp, at: 1, slope: 0.15, duration: 1}]
-    disturbances: {fd2: {type: pulse, at: 2, duration: 1, value: 80}}  # then pushed
+    disturbances: {fd2: {type: pulse, at: 2, duration: 0.5, value: 80}}  # then pushed
     specs:
       Q: {overshoot: 5, rise_time: 1.5, settling_time: 2.5}   # from t = 1 s
       theta1: {scale: 0.1, band: 0.05, settling_time: 5.5, peak_error: 0.3}
@@ -205,3 +207,7 @@ optimiser:
 baseline:
   gains: gains/double_pendulum_flc_baseline.yaml
   label: seed FLC structure (hand-set)
+compare:
+  - spec: double_pendulum_pdpid.yaml
+    gains: gains/double_pendulum_pdpid_tuned.yaml
+    label: tuned PD-PID

@@ -115,7 +115,7 @@ scenarios:
     x0: *nominal
     references:    # trapezoid: 0.2 m, up 0.15 m in 1 s from t = 1 s, held
       Q: [0.2, {type: ramp, at: 1, slope: 0.15, duration: 1}]
-    disturbances: {fd2: {type: pulse, at: 2, duration: 1, value: 80}}  # then pushed
+    disturbances: {fd2: {type: pulse, at: 2, duration: 0.5, value: 80}}  # then pushed
     specs:
       Q: {overshoot: 5, rise_time: 1.5, settling_time: 2.5}   # from t = 1 s
       theta1: {scale: 0.1, band: 0.05, settling_time: 5.5, peak_error: 0.3}

@@ -114,6 +114,14 @@ def test_paper_gains_fall_in_evaluate(tmp_path: Path) -> None:
      "controller.dt: expected a whole multiple of simulation.dt"),
     (lambda s: s["scenarios"][0]["specs"]["x"].pop("scale"),
      "scenarios[0].specs.x: the signal neither steps nor starts off its reference"),
+    (lambda s: s["scenarios"][1]["specs"]["x"].update(target="final"),
+     "scenarios[1].specs.x: a signal that settles to its final value needs 'scale'"),
+    (lambda s: s["scenarios"][0]["specs"]["VL"].update(target="final"),
+     "scenarios[0].specs.VL.target: an input has no target"),
+    (lambda s: s["scenarios"][0]["specs"]["x"].update(target="last"),
+     "scenarios[0].specs.x.target: unknown value 'last'"),
+    (lambda s: s["controller"].update(feedforward={"VX": 1.0}),
+     "controller.feedforward.VX: unknown input"),
 ])
 def test_bad_input_is_one_line_with_its_path_and_exit_2(tmp_path: Path, edit, expected) -> None:
     spec = yaml.safe_load(CONFIG.read_text())
