@@ -38,8 +38,8 @@ controller:
       output: &triangles {sets: [NB, NS, ZE, PS, PB], shape: triangle}
       rules: generated       # 25 rules: the diagonal PD-like table
       tune_rules: false
-      ge: {bounds: [0.03821, 0.9552], log: true, initial: 0.191}
-      gde: {bounds: [0.003088, 0.07721], log: true, initial: 0.01544}
+      ge: {bounds: [0.04305, 1.076], log: true, initial: 0.2152}
+      gde: {bounds: [0.006303, 0.1576], log: true, initial: 0.03151}
       gu: {bounds: [300, 7500], log: true, initial: 1500}
     - name: wheelR
       type: flc
@@ -53,8 +53,8 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.04629, 1.157], log: true, initial: 0.2314}
-      gde: {bounds: [0.005267, 0.1317], log: true, initial: 0.02633}
+      ge: {bounds: [0.05333, 1.333], log: true, initial: 0.2666}
+      gde: {bounds: [0.007975, 0.1994], log: true, initial: 0.03988}
       gu: {bounds: [300, 7500], log: true, initial: 1500}
     - name: theta1            # PD-like (gi = 0); the seed's baseline sets gi
       type: flc
@@ -68,8 +68,8 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.08932, 2.233], log: true, initial: 0.4466}
-      gde: {bounds: [0.06348, 1.587], log: true, initial: 0.3174}
+      ge: {bounds: [0.04837, 1.209], log: true, initial: 0.2419}
+      gde: {bounds: [0.09112, 2.278], log: true, initial: 0.4556}
       gu: {bounds: [55, 1375], log: true, initial: 275}
       gi: 0
     - name: theta2
@@ -84,10 +84,10 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.2382, 5.955], log: true, initial: 1.191}
-      gde: {bounds: [0.02641, 0.6603], log: true, initial: 0.1321}
+      ge: {bounds: [0.2186, 5.466], log: true, initial: 1.093}
+      gde: {bounds: [0.01941, 0.4853], log: true, initial: 0.09705}
       gu: {bounds: [-1500, -60], log: true, initial: -300}
-      gi: {bounds: [-2000, 2000], initial: -497.2}
+      gi: {bounds: [-2000, 2000], initial: -389.2}
     - name: payload
       type: flc
       mode: pd
@@ -100,12 +100,12 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.4638, 11.59], log: true, initial: 2.319}
-      gde: {bounds: [0.1841, 4.601], log: true, initial: 0.9203}
+      ge: {bounds: [0.5617, 14.04], log: true, initial: 2.808}
+      gde: {bounds: [0.12, 3], log: true, initial: 0.6001}
       gu: {bounds: [600, 1.5e+04], log: true, initial: 3000}
   mixing:
-    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -9.625}}
-    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -15.54}}
+    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -12.36}}
+    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -24.15}}
     TM: {theta2: 1}
     Fa: {payload: 1}
   feedforward: {Fa: 784.8}     # mp g: the actuator carries the payload's weight
@@ -203,7 +203,7 @@ objective:
 optimiser:
   name: cmaes
   budget: 512
-  options: {popsize: 32, sigma0: 0.05}
+  options: {popsize: 32, sigma0: 0.02}
 baseline:
   gains: gains/double_pendulum_flc_baseline.yaml
   label: seed FLC structure (hand-set)

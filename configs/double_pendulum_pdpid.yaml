@@ -14,7 +14,10 @@ description: >
   link 2 (the links settle to the lean that holds the push: target final); 80 N
   for 1 s at each centre; a 0.15 m trapezoidal lift of the payload, then a push; a
   yaw push (opposite forces on the two wheels). Every constraint holds in every
-  scenario it is written for, so a bound is a worst case over the scenarios.
+  scenario it is written for, so a bound is a worst case over the scenarios. The
+  search starts from gains placed by hand on the linearisation (a pole search on
+  the sampled loop, done once outside tuner); the report also shows the tuned FLC
+  of configs/double_pendulum_flc.yaml.
 seed: 1
 plant:
   id: double-pendulum-payload
@@ -154,3 +157,7 @@ optimiser:
 baseline:
   gains: gains/double_pendulum_pdpid_baseline.yaml
   label: seed structure (hand-tuned)
+compare:
+  - spec: double_pendulum_flc.yaml
+    gains: gains/double_pendulum_flc_tuned.yaml
+    label: tuned FLC
