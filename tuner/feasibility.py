@@ -424,7 +424,7 @@ def _transcribe(plant: Any, intervals: int, substeps: int) -> _Transcription:
     p = ca.vertcat(sx, su, h, centre, weight, ca.vec(d_stages), d_rest)
     solver = ca.nlpsol("recovery", "ipopt", {
         "x": w, "p": p, "f": effort, "g": ca.vertcat(ca.vec(defects), rate)}, {
-        "expand": True, "print_time": False, "ipopt": _IPOPT_OPTIONS})
+        "expand": False, "print_time": False, "ipopt": _IPOPT_OPTIONS})
     return _Transcription(solver, _interval_jacobians(step), n, m)
 
 
