@@ -64,15 +64,16 @@ scenarios:
     duration: 6
     x0: {theta1: 0.05, Q: 0.2}
     references: &stroke {Q: 0.2}
-    specs: &regulate
+    specs: &regulate    # peak_error is the seed's overshoot of a regulated tilt
       theta1: {scale: 0.1, band: 0.05, settling_time: 3, peak_error: 0.3}
       theta2: {scale: 0.1, band: 0.05, settling_time: 3, peak_error: 0.3}
       deltaL: {scale: 1, band: 0.05, settling_time: 4}
       deltaR: {scale: 1, band: 0.05, settling_time: 4}
       Q: {scale: 0.1, band: 0.05, settling_time: 3, peak_error: 0.03}
-      TL: {saturation_time: 0.3}
-      TR: {saturation_time: 0.3}
-      TM: {saturation_time: 0.3}
+      TL: {saturation_time: 0.3, peak_abs: 100}
+      TR: {saturation_time: 0.3, peak_abs: 100}
+      TM: {saturation_time: 0.3, peak_abs: 150}
+      Fa: {peak_abs: 1500}
   - name: held1
     duration: 6
     x0: &nominal {Q: 0.2}
@@ -84,9 +85,10 @@ scenarios:
       deltaL: {target: final, scale: 1, band: 0.05, settling_time: 4.5}
       deltaR: {target: final, scale: 1, band: 0.05, settling_time: 4.5}
       Q: {scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.03}
-      TL: {saturation_time: 0.3}
-      TR: {saturation_time: 0.3}
-      TM: {saturation_time: 0.3}
+      TL: {saturation_time: 0.3, peak_abs: 100}
+      TR: {saturation_time: 0.3, peak_abs: 100}
+      TM: {saturation_time: 0.3, peak_abs: 150}
+      Fa: {peak_abs: 1500}
   - name: held2
     duration: 6
     x0: *nominal
@@ -104,9 +106,10 @@ scenarios:
       deltaL: {scale: 1, band: 0.05, settling_time: 5}
       deltaR: {scale: 1, band: 0.05, settling_time: 5}
       Q: {scale: 0.1, band: 0.05, settling_time: 5, peak_error: 0.03}
-      TL: {saturation_time: 0.3}
-      TR: {saturation_time: 0.3}
-      TM: {saturation_time: 0.3}
+      TL: {saturation_time: 0.3, peak_abs: 100}
+      TR: {saturation_time: 0.3, peak_abs: 100}
+      TM: {saturation_time: 0.3, peak_abs: 150}
+      Fa: {peak_abs: 1500}
   - name: pulse2
     duration: 6
     x0: *nominal
@@ -125,9 +128,10 @@ scenarios:
       theta2: {scale: 0.1, band: 0.05, settling_time: 5.5, peak_error: 0.3}
       deltaL: {target: final, scale: 1, band: 0.05, settling_time: 5.5}
       deltaR: {target: final, scale: 1, band: 0.05, settling_time: 5.5}
-      TL: {saturation_time: 0.3}
-      TR: {saturation_time: 0.3}
-      TM: {saturation_time: 0.3}
+      TL: {saturation_time: 0.3, peak_abs: 100}
+      TR: {saturation_time: 0.3, peak_abs: 100}
+      TM: {saturation_time: 0.3, peak_abs: 150}
+      Fa: {peak_abs: 1500}
   - name: yaw
     duration: 6
     x0: *nominal
@@ -140,8 +144,10 @@ scenarios:
       deltaR: {target: final, scale: 1, band: 0.05, settling_time: 4.5, peak_error: 3}
       theta1: {scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.3}
       theta2: {scale: 0.1, band: 0.05, settling_time: 4.5, peak_error: 0.3}
-      TL: {saturation_time: 0.3}
-      TR: {saturation_time: 0.3}
+      TL: {saturation_time: 0.3, peak_abs: 100}
+      TR: {saturation_time: 0.3, peak_abs: 100}
+      TM: {saturation_time: 0.3, peak_abs: 150}
+      Fa: {peak_abs: 1500}
 objective:
   margin: 0.03
   cost:    # the integral of each torque and force, and the tilts' ITAE, over every scenario
