@@ -38,8 +38,8 @@ controller:
       output: &triangles {sets: [NB, NS, ZE, PS, PB], shape: triangle}
       rules: generated       # 25 rules: the diagonal PD-like table
       tune_rules: false
-      ge: {bounds: [0.04305, 1.076], log: true, initial: 0.2152}
-      gde: {bounds: [0.006303, 0.1576], log: true, initial: 0.03151}
+      ge: {bounds: [0.04577, 1.144], log: true, initial: 0.2289}
+      gde: {bounds: [0.007448, 0.1862], log: true, initial: 0.03724}
       gu: {bounds: [300, 7500], log: true, initial: 1500}
     - name: wheelR
       type: flc
@@ -53,8 +53,8 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.05333, 1.333], log: true, initial: 0.2666}
-      gde: {bounds: [0.007975, 0.1994], log: true, initial: 0.03988}
+      ge: {bounds: [0.04654, 1.164], log: true, initial: 0.2327}
+      gde: {bounds: [0.000697, 0.01743], log: true, initial: 0.003485}
       gu: {bounds: [300, 7500], log: true, initial: 1500}
     - name: theta1            # PD-like (gi = 0); the seed's baseline sets gi
       type: flc
@@ -68,8 +68,8 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.04837, 1.209], log: true, initial: 0.2419}
-      gde: {bounds: [0.09112, 2.278], log: true, initial: 0.4556}
+      ge: {bounds: [0.09783, 2.446], log: true, initial: 0.4892}
+      gde: {bounds: [0.09457, 2.364], log: true, initial: 0.4728}
       gu: {bounds: [55, 1375], log: true, initial: 275}
       gi: 0
     - name: theta2
@@ -84,10 +84,10 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.2186, 5.466], log: true, initial: 1.093}
-      gde: {bounds: [0.01941, 0.4853], log: true, initial: 0.09705}
+      ge: {bounds: [0.1644, 4.11], log: true, initial: 0.822}
+      gde: {bounds: [0.01643, 0.4108], log: true, initial: 0.08216}
       gu: {bounds: [-1500, -60], log: true, initial: -300}
-      gi: {bounds: [-2000, 2000], initial: -389.2}
+      gi: {bounds: [-2000, 2000], initial: -325.4}
     - name: payload
       type: flc
       mode: pd
@@ -100,12 +100,12 @@ controller:
       output: *triangles
       rules: generated
       tune_rules: false
-      ge: {bounds: [0.5617, 14.04], log: true, initial: 2.808}
-      gde: {bounds: [0.12, 3], log: true, initial: 0.6001}
+      ge: {bounds: [0.4413, 11.03], log: true, initial: 2.206}
+      gde: {bounds: [0.1507, 3.767], log: true, initial: 0.7533}
       gu: {bounds: [600, 1.5e+04], log: true, initial: 3000}
   mixing:
-    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -12.36}}
-    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -24.15}}
+    TL: {wheelL: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -17.24}}
+    TR: {wheelR: 1, theta1: 1, theta2: {bounds: [-60, 60], initial: -27.65}}
     TM: {theta2: 1}
     Fa: {payload: 1}
   feedforward: {Fa: 784.8}     # mp g: the actuator carries the payload's weight

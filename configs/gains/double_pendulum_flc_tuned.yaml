@@ -1,39 +1,39 @@
-# tuned by `tuner tune configs/double_pendulum_flc.yaml` (cmaes, seed 1, 512 simulations, 235 s); configs/double_pendulum_pdpid.yaml compares with these
+# tuned by `tuner tune configs/double_pendulum_flc.yaml --skip-check` (cmaes, seed 1, 512 simulations, 112 s); configs/double_pendulum_pdpid.yaml compares with these
 # Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;
 # mix.<input>.<loop> is the weight of a loop's output in a plant input.
 gains:
   wheelL.e.spread: 0.5
   wheelL.de.spread: 0.5
-  wheelL.ge: 0.18547078663604502
-  wheelL.gde: 0.03338236973307232
-  wheelL.gu: 1582.48404922128
+  wheelL.ge: 0.22321501046744688
+  wheelL.gde: 0.04449791369420934
+  wheelL.gu: 1638.236405834434
   wheelR.e.spread: 0.5
   wheelR.de.spread: 0.5
-  wheelR.ge: 0.2883795349407295
-  wheelR.gde: 0.03593620146548836
-  wheelR.gu: 1530.4162132979222
+  wheelR.ge: 0.22793358532614594
+  wheelR.gde: 0.0035396339555337545
+  wheelR.gu: 1826.5503037269532
   theta1.e.spread: 0.5
   theta1.de.spread: 0.5
-  theta1.ge: 0.20378003405694
-  theta1.gde: 0.4459858538906732
-  theta1.gu: 280.7476346064833
+  theta1.ge: 0.562795814825105
+  theta1.gde: 0.3909116762269199
+  theta1.gu: 242.5152612215125
   theta1.gi: 0.0
   theta2.e.spread: 0.5
   theta2.de.spread: 0.5
-  theta2.ge: 1.02035954009157
-  theta2.gde: 0.10180312197964947
-  theta2.gu: -298.63052058531156
-  theta2.gi: -380.31178823674463
+  theta2.ge: 0.7933117744813288
+  theta2.gde: 0.06291347132039038
+  theta2.gu: -343.1859787986375
+  theta2.gi: -340.3483054357073
   payload.e.spread: 0.5
   payload.de.spread: 0.5
-  payload.ge: 2.4485159073522205
-  payload.gde: 0.5120829789081
-  payload.gu: 3128.3736327687575
+  payload.ge: 2.3469138079576495
+  payload.gde: 0.7261729294121886
+  payload.gu: 2772.0866660654146
   mix.TL.wheelL: 1.0
   mix.TL.theta1: 1.0
-  mix.TL.theta2: -11.999497458547914
+  mix.TL.theta2: -14.107226067938527
   mix.TR.wheelR: 1.0
   mix.TR.theta1: 1.0
-  mix.TR.theta2: -24.877401779796273
+  mix.TR.theta2: -29.654802822294368
   mix.TM.theta2: 1.0
   mix.Fa.payload: 1.0
