@@ -4,6 +4,7 @@ A plant is a frozen dataclass of physical parameters with ``state_names``,
 ``input_names``, ``disturbance_names`` (and their ``*_units``), ``state_limits``,
 ``dynamics(x, u, d, ops)`` written once against ``tuner.ops`` and ``failed(x)``;
 ``plants.contract`` states the contract in full and checks it.
+An optional ``report_note`` (text) is printed in every report that uses the plant.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ PLANTS: dict[str, str] = {
     "balancing-robot": "plants.balancing_robot:BalancingRobot",
     "balancing-robot-printed": "plants.balancing_robot:BalancingRobotPrinted",
     "linear": "plants.linear:LinearPlant",
+    "double-pendulum-payload": "plants.double_pendulum_payload:DoublePendulumPayload",
 }
 
 

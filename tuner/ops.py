@@ -41,6 +41,11 @@ class Ops:
         ``matvec(M, x)``: the product ``M x`` of a constant matrix ``(p, n)`` and each
         row of ``x`` ``(K, n)`` (or the column ``(n, 1)``); on NumPy ``M`` may also
         be ``(K, p, n)``, one matrix per row.
+    call
+        ``call(function, inputs)``: the outputs of a CasADi SX Function of column
+        vectors. On NumPy each input is a batch ``(K, n)`` (or one point ``(n,)``)
+        and each output ``(K, rows)`` or ``(K, rows, columns)``; on CasADi it is an
+        ordinary symbolic call.
     """
 
     name: str
@@ -58,6 +63,7 @@ class Ops:
     unpack: Callable[[Any], list]
     pack: Callable[[Sequence[Any]], Any]
     matvec: Callable[[Any, Any], Any]
+    call: Callable[[Any, Sequence[Any]], list]
 
     def clip(self, value: Any, low: Any, high: Any) -> Any:
         """Clamp ``value`` elementwise to ``[low, high]``."""
@@ -70,6 +76,12 @@ def _numpy_pack(components: Sequence[Any]) -> np.ndarray:
     for i, c in enumerate(components):
         out[..., i] = c
     return out
+
+
+def _numpy_call(function: Any, inputs: Sequence[Any]) -> list[np.ndarray]:
+    from tuner.sx_numpy import batched
+
+    return batched(function)(inputs)
 
 
 NUMPY = Ops(
@@ -88,6 +100,7 @@ NUMPY = Ops(
     unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
     pack=_numpy_pack,
     matvec=lambda m, x: np.matmul(m, x[..., None])[..., 0],
+    call=_numpy_call,
 )
 
 
@@ -111,4 +124,5 @@ def casadi_ops() -> Ops:
         unpack=lambda x: [x[i] for i in range(x.shape[0])],
         pack=lambda components: ca.vertcat(*components),
         matvec=lambda m, x: ca.mtimes(ca.DM(m), x),
+        call=lambda function, inputs: function.call(list(inputs)),
     )

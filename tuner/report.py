@@ -67,6 +67,9 @@ def report_blocks(comparison: Comparison) -> list[Block]:
     blocks: list[Block] = [Heading(1, f"{names}: {' vs '.join(c.label for c in controllers)}")]
     for run in dict.fromkeys(r.description.strip() for r in comparison.runs if r.description):
         blocks.append(Paragraph(run))
+    for note in dict.fromkeys(r.summary.get("plant_note") for r in comparison.runs):
+        if note:
+            blocks.append(Paragraph(f"**Plant parameters.** {note}"))
     blocks += [Heading(2, "Verdict"), Bullets(tuple(_verdict(c) for c in controllers))]
     for run in comparison.runs:
         if run.summary.get("check"):

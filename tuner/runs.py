@@ -45,7 +45,10 @@ _METRICS_HEADER = ("controller", "scenario", "signal", "metric", "value")
 # --- writing --------------------------------------------------------------------------
 def report_records(problem: Problem, outcomes: list[Outcome], traces: list[list[Path]],
                    run_dir: Path, searched: bool) -> dict[str, Any]:
-    """``scenarios``, ``controllers`` and ``search_start`` entries of ``summary.json``.
+    """``scenarios``, ``controllers``, ``search_start`` and ``plant_note`` of ``summary.json``.
+
+    ``plant_note`` is the plant's ``report_note`` (e.g. that its parameters are
+    assumed), which every report that uses the plant prints.
 
     Parameters
     ----------
@@ -71,7 +74,8 @@ def report_records(problem: Problem, outcomes: list[Outcome], traces: list[list[
             "search_ranges": ranges,
             "fuzzy": fuzzy_records(outcome.problem, outcome.values)})
     start = {"fuzzy": fuzzy_records(problem, problem.values)} if searched else None
-    return {"scenarios": _layout(problem), "controllers": controllers, "search_start": start}
+    return {"scenarios": _layout(problem), "controllers": controllers, "search_start": start,
+            "plant_note": getattr(problem.plant, "report_note", "")}
 
 
 def _layout(problem: Problem) -> list[dict[str, Any]]:
