@@ -133,6 +133,7 @@ def test_worst_case_objective_bounds_the_nominal_and_the_mean_lies_within(
         mass: dict, robust: bool) -> None:
     spec = yaml.safe_load(ROBUST.read_text())
     spec.pop("baseline")
+    spec["stability"] = {"search": False}  # the oracle below compares time-domain losses
     spec["uncertainty"]["parameters"]["Mp"] = mass
     problem = build(load_text(yaml.safe_dump(spec, sort_keys=False)))
     assert problem.variants["Mp"][0] == problem.plant.Mp and problem.variants["Mp"].size == 9
@@ -145,6 +146,7 @@ def test_worst_case_objective_bounds_the_nominal_and_the_mean_lies_within(
     # Oracle: one plain problem per variant, the mass set in the spec.
     plain = yaml.safe_load(NOMINAL.read_text())
     plain.pop("baseline")
+    plain["stability"] = {"search": False}
     per_variant = []
     for mass in problem.variants["Mp"]:
         plain["plant"]["params"] = {"Mp": float(mass)}

@@ -126,7 +126,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from tuner.checkpoint import sigterm_as_interrupt
     from tuner.executors import open_executor, override
     from tuner.outcome import evaluate_outcome
-    from tuner.tune import reference_outcomes, tune, write_records
+    from tuner.stability import stability_record
+    from tuner.tune import first_feasible, reference_outcomes, tune, write_records
 
     started = time.perf_counter()
     if args.resume:
@@ -150,19 +151,25 @@ def cmd_tune(args: argparse.Namespace) -> int:
     check_lines = journal.start.check
     tuned = evaluate_outcome(problem, found.best, "tuned")
     outcomes = reference_outcomes(problem) + [tuned]
+    stability = stability_record(problem, found.best)
     run = {"run_id": out.name, "optimiser": name, "seed": seed, "budget": budget,
            "nfev": found.result.nfev, "nit": found.result.nit,
            "message": found.result.message, "interrupted": found.interrupted,
+           "stability": stability, **first_feasible(out / "history.jsonl"),
            "wall_time_s": round(time.perf_counter() - started, 3)}
     write_records(problem, out, outcomes, run, check_lines, found.best,
                   f"tuned by `tuner tune {args.spec or journal.start.source}` ({name}, "
                   f"seed {seed}, {found.result.nfev} simulations)")
     _print_constraints(tuned)
+    for line in stability["lines"]:
+        print(f"  linear stability, {line}")
+    unstable = stability["stable"] is False
+    verdict = ("does NOT meet the spec" if not tuned.feasible else
+               "meets every constraint but is NOT stable on the linearisation" if unstable
+               else "meets every constraint")
     print(f"{'interrupted: best so far' if found.interrupted else 'done'} in "
-          f"{run['wall_time_s']:.1f} s: tuned controller "
-          f"{'meets every constraint' if tuned.feasible else 'does NOT meet the spec'}; "
-          f"records in {out}")
-    return EXIT_OK if tuned.feasible else EXIT_NOT_MET
+          f"{run['wall_time_s']:.1f} s: tuned controller {verdict}; records in {out}")
+    return EXIT_OK if tuned.feasible and not unstable else EXIT_NOT_MET
 
 
 def _new_run(args: argparse.Namespace):

@@ -16,6 +16,7 @@ import numpy as np
 
 from objectives.specs import INFEASIBLE, Assessment, Channel, Constraint, assess
 from tuner.compiled import check_backend, simulator
+from tuner.stability import UNSTABLE_TOLERANCE, Screen, screen
 from plants.contract import output_names
 from tuner.controllers.loops import LoopController, mixing_name
 from tuner.controllers.fuzzy_loop import FuzzyLoop
@@ -161,14 +162,35 @@ class Problem:
         """
         values = self.candidate_values(z)
         if not self.variants:
-            return self.assess(self.simulate(values), tightened=True).loss
+            return self._screened(values, self.assess(self.simulate(values), tightened=True).loss)
         losses = self.assess_variants(values, self.variants, tightened=True).loss
         losses = losses.reshape(-1, _batch_size(values))
         worst = losses.max(axis=0)
         if self.spec.robust.aggregate == "worst":
-            return worst
+            return self._screened(values, worst)
         mean = losses.mean(axis=0)
-        return np.where(worst < INFEASIBLE, mean, INFEASIBLE + mean)
+        return self._screened(values, np.where(worst < INFEASIBLE, mean, INFEASIBLE + mean))
+
+    @cached_property
+    def stability_screen(self) -> Screen | None:
+        """Spectral radii of candidates on the linearisation (None: not available)."""
+        return screen(self) if self.spec.stability.search else None
+
+    def _screened(self, values: dict[str, np.ndarray], losses: np.ndarray) -> np.ndarray:
+        """Losses with every feasible but linearly unstable candidate made infeasible.
+
+        The violation is the growth of the fastest growing mode over the longest
+        scenario in e-folds, ``ln(radius) * duration / dt`` (capped at 1000), scored
+        like a constraint violation.
+        """
+        if self.stability_screen is None or not (losses < INFEASIBLE).any():
+            return losses
+        radius = self.stability_screen.radii(values)
+        unstable = (losses < INFEASIBLE) & ~(radius <= 1 + UNSTABLE_TOLERANCE)
+        samples = max(sc.duration for sc in self.spec.scenarios) / self.controller.dt
+        with np.errstate(all="ignore"):
+            growth = np.nan_to_num(np.log(radius) * samples, nan=1e3, posinf=1e3)
+        return np.where(unstable, INFEASIBLE + 1e6 * np.clip(growth, 0, 1e3), losses)
 
     def channels(self) -> dict[tuple[str, str], Channel]:
         """``(scenario, signal) -> Channel`` of every signal the metrics read, for K = 1."""

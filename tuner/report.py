@@ -87,6 +87,14 @@ def report_blocks(comparison: Comparison) -> list[Block]:
                           functools.partial(plots.responses, comparison, index))]
         blocks += _scenario_tables(sc, controllers)
     blocks += _constraints_table(comparison)
+    for run in comparison.runs:
+        if run.summary.get("stability"):
+            where = f" ({run.name})" if len(comparison.runs) > 1 else ""
+            blocks += [Heading(2, f"Linear stability of the tuned controller{where}"),
+                       Paragraph("The sampled closed loop linearised at rest, on the nominal "
+                                 "plant and each parameter variation of the spec: stable when "
+                                 "every mode decays."),
+                       Bullets(tuple(run.summary["stability"]["lines"]))]
     if any(run.history for run in comparison.runs):
         blocks += [Heading(2, "Convergence"),
                    Figure("convergence", "Best loss against simulations, per run. Below "
@@ -98,7 +106,8 @@ def report_blocks(comparison: Comparison) -> list[Block]:
     blocks += [Heading(2, "Run")]
     for run in comparison.runs:
         blocks.append(Bullets(tuple(f"{key}: {run.summary[key]}" for key in
-                                    ("run_id", "optimiser", "seed", "nfev", "wall_time_s")
+                                    ("run_id", "optimiser", "seed", "nfev", "first_feasible",
+                                     "wall_time_s")
                                     if key in run.summary)))
     blocks.append(Paragraph(
         "Metric definitions: see README.md, section Metrics. ✓ = meets the spec, ✗ = does "

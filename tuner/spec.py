@@ -19,6 +19,7 @@ import yaml
 import plants
 from objectives.metrics import METRICS
 from tuner.baselines.options import BaselineOptions, read_baselines
+from tuner.stability import StabilitySpec, read_stability
 from plants.contract import initial_output, output_names
 from tuner.errors import SpecError
 from tuner.executors import ExecutorSpec, read_executor
@@ -195,6 +196,7 @@ class Spec:
     uncertainty: Uncertainty | None
     robust: RobustObjective | None
     pareto: dict[str, tuple[CostTerm, ...]]
+    stability: StabilitySpec
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec as plain data (for run records)."""
@@ -280,6 +282,7 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         baseline=baseline, compare=compare, source=source,
         baselines=read_baselines(root.get("baselines", {}), model),
         uncertainty=uncertainty, robust=robust, pareto=pareto,
+        stability=read_stability(root.get("stability", {}), model),
     )
     root.done()
     return spec

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +34,7 @@ from tuner.runs import report_records, write_metrics
 from tuner.space import Space
 from tuner.spec import Spec, StageSpec, load, read_gains_file
 
-__all__ = ["TuneResult", "tune", "write_records", "reference_outcomes", "reference_controllers",
+__all__ = ["TuneResult", "tune", "first_feasible", "write_records", "reference_outcomes", "reference_controllers",
            "write_spec", "SIGN_CONVENTION"]
 
 SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
@@ -131,6 +132,17 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
         journal.save(journal.generations, time.perf_counter() - start)
     result = dataclasses.replace(result, nfev=done["nfev"], nit=done["nit"])
     return TuneResult(current, result, time.perf_counter() - start, interrupted)
+
+
+def first_feasible(history: Path) -> dict[str, Any]:
+    """``first_feasible``: simulations and wall time (s) when the best first met every
+    constraint, from ``history.jsonl`` (None if it never did)."""
+    for line in history.read_text().splitlines() if history.exists() else []:
+        entry = json.loads(line)
+        if entry["best_feasible"]:
+            return {"first_feasible": {"simulations": entry["simulations"],
+                                       "wall_time_s": round(entry["wall_time_s"], 3)}}
+    return {"first_feasible": None}
 
 
 def _decoded(space: Space, z: np.ndarray) -> dict[str, float]:
