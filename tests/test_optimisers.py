@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tuner.optimisers import OPTIMISERS, OptimizeResult, describe, get_optimiser
+from tuner.optimisers import NEEDS_PROBLEM, OPTIMISERS, OptimizeResult, describe, get_optimiser
 
-ALL = sorted(OPTIMISERS)
+ALL = sorted(set(OPTIMISERS) - NEEDS_PROBLEM)  # tests/test_gradient.py covers the others
 POPULATION = ["cmaes", "de"]
 OPTIMUM = np.array([0.3, 0.7, 0.55, 0.2])
 

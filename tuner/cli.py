@@ -218,7 +218,7 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         _SPEC,
         (("--budget",), {"type": int, "metavar": "N", "help": "simulations (candidates)"}),
         (("--seed",), {"type": int, "metavar": "S", "help": "random seed (default: the spec's)"}),
-        (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead"}),
+        (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead | ipopt | hybrid"}),
         _OUT,
         (("--force",), {"action": "store_true", "help": "tune even if the check says infeasible"}),
         (("--skip-check",), {"action": "store_true", "help": "do not run the feasibility check"}),

@@ -8,13 +8,16 @@ plant state ``x`` (n,) followed by the controller state ``s``. One sample maps::
     x_{k+1}      = RK4^substeps(x_k; u_k held, d_k)
 
 which is exactly one iteration of ``tuner.simulate.simulate`` (without the failure
-bookkeeping, which has no smooth form). A whole scenario is that Function repeated
+bookkeeping, which has no smooth form). The sample also gives ``v_k``, the inputs the
+controller commands before the actuator limits clip them (the same mixing with the
+limits removed), from which a gradient method measures saturation smoothly. A whole scenario is that Function repeated
 with ``Function.mapaccum``, so the expression graph has one sample's size whatever
 the horizon (never an unrolled graph).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,10 +37,11 @@ class ClosedLoop:
     Attributes
     ----------
     sample
-        ``casadi.Function`` ``(z, p, r, d) -> (z_next, u)``: ``z`` (n + s,), ``p``
-        (P,) the values of ``names``, ``r`` (L,) the loops' references, ``d``
+        ``casadi.Function`` ``(z, p, r, d) -> (z_next, u, v)``: ``z`` (n + s,),
+        ``p`` (P,) the values of ``names``, ``r`` (L,) the loops' references, ``d``
         (nd, substeps) the disturbances held over each RK4 substep; ``u`` (m,) the
-        plant inputs applied over the sample.
+        plant inputs applied over the sample, ``v`` (m,) the same before the
+        actuator limits.
     initial
         ``casadi.Function`` ``(x0, p, r0) -> z0``: the closed-loop state at t = 0.
     names
@@ -52,11 +56,13 @@ class ClosedLoop:
     n_states: int
 
     def scenario(self, problem: Problem, index: int) -> Any:
-        """``casadi.Function`` ``(p) -> (Z, U)`` over scenario ``index``'s whole horizon.
+        """``casadi.Function`` ``(p) -> (Z, U, V)`` over scenario ``index``'s whole horizon.
 
-        ``Z`` is ``(n + s, N + 1)`` (column k at ``t_k``, the first one ``z0``),
-        ``U`` is ``(m, N)``; the scenario's own parameter overrides must already be
-        in the plant (build the ClosedLoop from ``problem.scenario_plant``).
+        ``Z`` is ``(n + s, N + 1)`` (column k at ``t_k``, the first one ``z0``);
+        ``U`` and ``V`` are ``(m, N + 1)``, the inputs and the unclipped commands
+        at every sample, the last one included (as in ``tuner.simulate.Trace``).
+        The scenario's own parameter overrides must already be in the plant (build
+        the ClosedLoop from ``problem.scenario_plant``).
         """
         import casadi as ca
 
@@ -70,9 +76,14 @@ class ClosedLoop:
         # mapaccum feeds its first output back; the other inputs get one column per sample
         run = self.sample.mapaccum("run", n_samples)
         d_columns = disturbances.transpose(2, 0, 1).reshape(disturbances.shape[2], -1)
-        z, u = run(z0, ca.repmat(p, 1, n_samples), references[:n_samples].T,
-                   ca.DM(d_columns))
-        return ca.Function(f"scenario_{index}", [p], [ca.horzcat(z0, z), u], ["p"], ["Z", "U"])
+        z, u, v = run(z0, ca.repmat(p, 1, n_samples), references[:n_samples].T,
+                      ca.DM(d_columns))
+        # the inputs at the last sample do not depend on the disturbances
+        _, u_end, v_end = self.sample(z[:, -1], p, references[n_samples],
+                                      np.zeros(disturbances.shape[2:0:-1]))
+        return ca.Function(f"scenario_{index}", [p],
+                           [ca.horzcat(z0, z), ca.horzcat(u, u_end), ca.horzcat(v, v_end)],
+                           ["p"], ["Z", "U", "V"])
 
 
 def closed_loop(problem: Problem, plant: Any | None = None) -> ClosedLoop:
@@ -97,11 +108,14 @@ def closed_loop(problem: Problem, plant: Any | None = None) -> ClosedLoop:
     s = ca.SX.sym("s", s0.shape[0])
     d = ca.SX.sym("d", len(plant.disturbance_names), substeps)
     u, s_next = controller.step(params, s, y, r, ops)
+    unlimited = dataclasses.replace(
+        controller, input_limits=((-np.inf, np.inf),) * len(controller.input_limits))
+    v, _ = unlimited.step(params, s, y, r, ops)
     h = controller.dt / substeps
     x_next = x
     for j in range(substeps):
         x_next = rk4_step(lambda q, j=j: plant.dynamics(q, u, d[:, j], ops), x_next, h)
     z = ca.vertcat(x, s)
-    sample = ca.Function("sample", [z, p, r, d], [ca.vertcat(x_next, s_next), u],
-                         ["z", "p", "r", "d"], ["z_next", "u"])
+    sample = ca.Function("sample", [z, p, r, d], [ca.vertcat(x_next, s_next), u, v],
+                         ["z", "p", "r", "d"], ["z_next", "u", "v"])
     return ClosedLoop(sample, initial, names, n)

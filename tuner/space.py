@@ -9,7 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from typing import Any
+
 import numpy as np
+
+from tuner.ops import NUMPY, Ops
 
 __all__ = ["Parameter", "Space"]
 
@@ -41,13 +45,21 @@ class Parameter:
 
     def decode(self, z: np.ndarray) -> np.ndarray:
         """Unit-cube coordinates (any shape) to values in the parameter's units."""
-        a, b = self._ends()
-        v = a + np.clip(z, 0.0, 1.0) * (b - a)
-        if self.log:
-            return np.sign(self.low) * np.exp(v)
+        v = self.decode_smooth(np.clip(z, 0.0, 1.0), NUMPY)
         if self.integer:
             return np.clip(np.rint(v), self.low, self.high)
         return v
+
+    def decode_smooth(self, z: Any, ops: Ops) -> Any:
+        """The decoding of ``z`` already inside [0, 1], without clipping or rounding.
+
+        Smooth in ``z`` on either backend (a CasADi expression for a gradient
+        method, whose bounds keep ``z`` in the cube); an integer parameter gets
+        its unrounded value, which only `decode` rounds.
+        """
+        a, b = self._ends()
+        v = a + z * (b - a)
+        return float(np.sign(self.low)) * ops.exp(v) if self.log else v
 
     def encode(self, value: np.ndarray | float) -> np.ndarray:
         """Values to unit-cube coordinates, clipped to [0, 1]."""

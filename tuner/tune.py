@@ -19,7 +19,7 @@ import yaml
 
 from objectives.specs import INFEASIBLE
 from tuner.errors import SpecError
-from tuner.optimisers import OptimizeResult, get_optimiser
+from tuner.optimisers import NEEDS_PROBLEM, OptimizeResult, get_optimiser
 from tuner.outcome import Outcome, evaluate_outcome
 from tuner.problem import Problem, build
 from tuner.records import (append_history, package_versions, write_gains, write_json,
@@ -87,9 +87,10 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
                       f"best loss {r.fun:.6g}  {'feasible' if feasible else 'infeasible'}",
                       flush=True)
 
+        extra = {"problem": stage_problem} if optimiser in NEEDS_PROBLEM else {}
         try:
             result = minimize(stage_problem.loss, sub.dim, max(share, 1), rng, x0=sub.start(),
-                              callback=callback, steps=sub.steps(), **options)
+                              callback=callback, steps=sub.steps(), **extra, **options)
         except TypeError as exc:
             raise SpecError("optimiser.options", str(exc)) from None
         except KeyboardInterrupt:

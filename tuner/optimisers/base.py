@@ -25,6 +25,7 @@ __all__ = [
     "Callback",
     "Minimizer",
     "BestTracker",
+    "StopRun",
     "run_ask_tell",
     "start_point",
     "child_rng",
@@ -67,8 +68,12 @@ Callback = Callable[[OptimizeResult], bool | None]
 Minimizer = Callable[..., OptimizeResult]
 
 
-class _StopRun(Exception):
-    """Raised by `BestTracker` to end a run; the argument is the final message."""
+class StopRun(Exception):
+    """Raised by `BestTracker` to end a run; the argument is the final message.
+
+    A method that drives another (hybrid) catches it from the inner run to stop
+    its own.
+    """
 
 
 class BestTracker:
@@ -113,7 +118,7 @@ class BestTracker:
     @property
     def remaining(self) -> int:
         """Rows that may still be evaluated."""
-        return self.budget - self.nfev
+        return max(self.budget - self.nfev, 0)
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         """Evaluate the rows of ``Z`` (shape ``(K, n)``) and return their losses.
@@ -141,8 +146,16 @@ class BestTracker:
             best = int(np.argmin(losses))
             self.x, self.fun = Z[best].copy(), float(losses[best])
         if truncated:
-            raise _StopRun(f"budget of {self.budget} evaluations exhausted")
+            raise StopRun(f"budget of {self.budget} evaluations exhausted")
         return losses
+
+    def charge(self, count: int) -> None:
+        """Count ``count`` simulations run outside ``fun`` (a gradient method's rollouts).
+
+        They may overrun the budget (a method that cannot stop mid-way); the next
+        call of the tracker then stops the run.
+        """
+        self.nfev += count
 
     def end_iteration(self, intermediate_result: Any = None) -> None:
         """Count one completed iteration and consult the callback.
@@ -155,7 +168,7 @@ class BestTracker:
         """
         self.nit += 1
         if self._callback is not None and self._callback(self.result(False, "in progress")):
-            raise _StopRun(f"stopped by callback after {self.nit} iterations")
+            raise StopRun(f"stopped by callback after {self.nit} iterations")
 
     def result(self, success: bool, message: str) -> OptimizeResult:
         """The best-so-far as an `OptimizeResult`."""
@@ -178,7 +191,7 @@ class BestTracker:
         """
         try:
             success, message = solve()
-        except _StopRun as stop:
+        except StopRun as stop:
             success, message = False, str(stop)
         return self.result(success, message)
 

@@ -1,0 +1,337 @@
+"""Gradient-based tuning: IPOPT on the CasADi closed loop with exact reverse-mode gradients.
+
+The NLP, over the tunable parameters in the unit cube ``z`` (bounds 0 and 1)::
+
+    minimise   sum_terms weight * smooth metric / cost at the start
+    subject to g_c(z) <= 0   for every constraint of every scenario
+
+Every scenario is one ``Function.mapaccum`` rollout (``tuner.rollout``) of the
+same plant and controller code as the NumPy simulation; all scenarios are in one
+NLP. The cost terms and the constraints (bounds tightened by the spec's margin,
+as the loss does) are the smooth surrogates of ``objectives.smooth``. Log-scaled
+parameters are decoded with ``Parameter.decode_smooth``. IPOPT (bundled with
+casadi) uses a limited-memory Hessian, so only first derivatives are needed:
+CasADi's algorithmic differentiation gives them exactly.
+
+The answer is scored by the exact loss (``fun``, the NumPy path): IPOPT's end
+point is evaluated like any candidate and the tracker keeps the better of it and
+the start.
+
+Counting simulations (the budget's unit: one candidate on every scenario)
+-------------------------------------------------------------------------
+A call of IPOPT's objective or constraint function is one simulation. A
+derivative sweep through the rollout costs about as much as a simulation, so an
+objective gradient counts 2 (the forward pass and one reverse sweep) and a
+constraint Jacobian counts ``1 + min(P, C)`` (the forward pass and one sweep per
+parameter or per constraint, whichever is fewer: CasADi's choice), for P free
+parameters and C constraints. IPOPT's iteration limit is set from the remaining
+budget at the cost of one iteration with one backtracking trial point; a line
+search that backtracks more can overrun the budget by a few simulations, which
+are counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from objectives.smooth import (SMOOTH_VALUES, Smoothing, input_constraint, input_value,
+                               response_constraint, response_value)
+from tuner.errors import SpecError
+from tuner.ops import casadi_ops
+from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeResult,
+                                   start_point)
+from tuner.problem import Problem
+from tuner.rollout import closed_loop
+
+__all__ = ["SmoothProblem", "smooth_problem", "Polisher", "minimize"]
+
+
+@dataclass(frozen=True)
+class SmoothProblem:
+    """The smooth tuning problem of a Problem as CasADi expressions.
+
+    Attributes
+    ----------
+    z
+        ``MX`` symbol of the free (continuous) unit-cube coordinates.
+    fixed
+        ``MX`` symbol of the unit-cube coordinates held fixed (integer parameters).
+    free
+        Indices into the space of the coordinates in ``z``.
+    cost
+        Smooth cost (unscaled, the spec's cost units).
+    constraints
+        ``(C,)`` expression, feasible where every entry is ``<= 0``.
+    labels
+        ``scenario.signal.metric`` of each constraint.
+    """
+
+    z: Any
+    fixed: Any
+    free: np.ndarray
+    cost: Any
+    constraints: Any
+    labels: tuple[str, ...]
+
+    def function(self) -> Any:
+        """``casadi.Function`` ``(z, fixed) -> (cost, constraints)``."""
+        return ca.Function("smooth", [self.z, self.fixed], [self.cost, self.constraints],
+                           ["z", "fixed"], ["cost", "g"])
+
+
+def smooth_problem(problem: Problem, smoothing: Smoothing) -> SmoothProblem:
+    """Build the smooth cost and constraints of ``problem`` over its unit cube.
+
+    Raises
+    ------
+    SpecError
+        If a cost term's metric has no smooth form.
+    """
+    ops = casadi_ops()
+    space = problem.space
+    free = np.array([i for i, p in enumerate(space.parameters) if not p.integer], dtype=int)
+    held = np.array([i for i, p in enumerate(space.parameters) if p.integer], dtype=int)
+    z = ca.MX.sym("z", free.size)
+    fixed = ca.MX.sym("fixed", held.size)
+    coordinate = {int(i): z[k] for k, i in enumerate(free)}
+    coordinate.update({int(i): fixed[k] for k, i in enumerate(held)})
+    # an integer parameter is held at its exact (rounded) value
+    values = {p.name: ca.round(p.decode_smooth(coordinate[i], ops)) if p.integer
+              else p.decode_smooth(coordinate[i], ops) for i, p in enumerate(space.parameters)}
+    for index, term in enumerate(problem.spec.cost):
+        if term.metric not in SMOOTH_VALUES:
+            raise SpecError(f"objective.cost[{index}].metric",
+                            f"{term.metric} has no smooth form for a gradient optimiser; "
+                            f"use one of {', '.join(SMOOTH_VALUES)}")
+
+    channels, _ = problem._channels(1)
+    margin = problem.spec.margin
+    dt = problem.controller.dt
+    t = problem.schedule.t
+    cost, constraints, labels = 0.0, [], []
+    smoothing_args = {"smoothing": smoothing}
+    for index, sc in enumerate(problem.spec.scenarios):
+        loop = closed_loop(problem, problem.scenario_plant(index))
+        p = ca.vertcat(*[values[name] if name in values else problem.values[name]
+                         for name in loop.names])
+        Z, U, V = loop.scenario(problem, index)(p)
+
+        def signal(ch: Any) -> tuple[np.ndarray, dict[str, Any]]:
+            window = ch.window
+            tau = t[window] - t[window.start]
+            if ch.kind == "input":
+                return tau, {"u": U[ch.column, window], "v": V[ch.column, window],
+                             "limits": ch.limits, "dt_hold": dt}
+            r = np.zeros(tau.size) if ch.reference is None else \
+                problem.schedule.references[window, index, ch.reference]
+            return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale}
+
+        for term in problem.spec.cost:
+            if term.scenario not in (None, sc.name):
+                continue
+            ch = channels[(sc.name, term.signal)]
+            tau, args = signal(ch)
+            value = input_value if ch.kind == "input" else response_value
+            cost = cost + term.weight * value(term.metric, tau, **args, **smoothing_args)
+        for c in problem.constraints:
+            if c.scenario != sc.name:
+                continue
+            ch = channels[(sc.name, c.signal)]
+            tau, args = signal(ch)
+            bound = c.bound - margin * abs(c.bound)
+            if ch.kind == "input":
+                g = input_constraint(c.metric, bound, tau, **args, **smoothing_args)
+            else:
+                g = response_constraint(c.metric, bound, tau, **args, band=ch.band,
+                                        **smoothing_args)
+            constraints.append(g)
+            labels.append(f"{c.scenario}.{c.signal}.{c.metric}")
+    return SmoothProblem(z, fixed, free, ca.MX(cost), ca.vertcat(*constraints),
+                         tuple(labels))
+
+
+class Polisher:
+    """IPOPT on a Problem's smooth form, started from any unit-cube point.
+
+    Parameters
+    ----------
+    problem
+        The problem (its space: the parameters to tune).
+    smoothing
+        The surrogates' sharpness.
+    jit
+        Compile the NLP's functions with the C compiler (CasADi's ``shell``
+        compiler) before solving; needs a compiler on the PATH.
+    tol
+        IPOPT's convergence tolerance (on the scaled NLP).
+    max_iter
+        Cap on IPOPT iterations per start (the budget may lower it).
+    """
+
+    def __init__(self, problem: Problem, smoothing: Smoothing, jit: bool = False,
+                 tol: float = 1e-6, max_iter: int = 200) -> None:
+        self.smooth = smooth_problem(problem, smoothing)
+        self.n_free = int(self.smooth.free.size)
+        self.n_constraints = int(self.smooth.constraints.numel())
+        self._max_iter = max_iter
+        self._function = self.smooth.function()
+        scale = ca.MX.sym("cost_scale")
+        held = int(self.smooth.fixed.numel())
+        nlp = {"x": self.smooth.z, "p": ca.vertcat(self.smooth.fixed, scale),
+               "f": self.smooth.cost / scale, "g": self.smooth.constraints}
+        options: dict[str, Any] = {
+            "print_time": False,
+            "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
+                      "hessian_approximation": "limited-memory"}}
+        if jit:
+            options.update({"jit": True, "compiler": "shell",
+                            "jit_options": {"flags": ["-O1"], "verbose": False}})
+        self._limit = _IterationLimit(self.n_free, self.n_constraints, held + 1)
+        options["iteration_callback"] = self._limit
+        self._solver = ca.nlpsol("polish", "ipopt", nlp, options)
+
+    @property
+    def simulations_per_iteration(self) -> int:
+        """Simulations of one IPOPT iteration with one backtracking trial (module docstring)."""
+        return 2 * (1 + 1) + 2 + 1 + min(self.n_free, self.n_constraints)
+
+    def polish(self, tracker: BestTracker, z0: np.ndarray, budget: int) -> str:
+        """Polish from ``z0``, charge ``tracker`` and score the end point by its exact loss.
+
+        The tracker (whose objective is the exact loss) evaluates the end point
+        as one more simulation and counts one iteration, so the callback sees
+        (and the records keep) whichever of the points so far is best.
+
+        Returns
+        -------
+        str
+            IPOPT's return status.
+        """
+        z, simulations, status = self.solve(z0, min(budget, tracker.remaining) - 1)
+        tracker(z[None, :])
+        tracker.charge(simulations)
+        tracker.end_iteration()
+        return status
+
+    def evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        """Smooth cost and ``(C,)`` constraints at a full unit-cube point ``z``."""
+        free, fixed = self._split(z)
+        cost, g = self._function(free, fixed)
+        return float(cost), np.array(g).ravel()
+
+    def solve(self, z0: np.ndarray, budget: int) -> tuple[np.ndarray, int, str]:
+        """Polish from ``z0`` within about ``budget`` simulations.
+
+        Returns
+        -------
+        z, simulations, status
+            The end point (full unit-cube vector, inside the cube), the simulations
+            spent (counted as in the module docstring) and IPOPT's return status.
+        """
+        free, fixed = self._split(z0)
+        cost0, _ = self.evaluate(z0)
+        scale = abs(cost0) if np.isfinite(cost0) and cost0 != 0 else 1.0
+        self._limit.iterations = max(1, min(self._max_iter,
+                                            (budget - 1) // self.simulations_per_iteration))
+        self._limit.seen = 0
+        out = self._solver(x0=free, p=np.append(fixed, scale), lbx=0.0, ubx=1.0,
+                           lbg=-np.inf, ubg=0.0)
+        stats = self._solver.stats()
+        simulations = (1 + stats["n_call_nlp_f"] + stats["n_call_nlp_g"]
+                       + 2 * stats["n_call_nlp_grad_f"]
+                       + (1 + min(self.n_free, self.n_constraints)) * stats["n_call_nlp_jac_g"])
+        z = np.array(z0, dtype=float)
+        z[self.smooth.free] = np.clip(np.array(out["x"]).ravel(), 0.0, 1.0)
+        return z, simulations, str(stats["return_status"])
+
+    def _split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        held = np.setdiff1d(np.arange(len(z)), self.smooth.free)
+        return np.asarray(z)[self.smooth.free], np.asarray(z)[held]
+
+
+
+class _IterationLimit(ca.Callback):
+    """IPOPT's iteration callback: asks it to stop once ``iterations`` are done."""
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1,
+                       "p": np_, "lam_p": np_}
+        self.iterations = 1
+        self.seen = 0
+        self.construct("iteration_limit", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg: Any) -> list[int]:
+        self.seen += 1  # the first call is the start point (iteration 0)
+        return [int(self.seen > self.iterations)]
+
+
+def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
+             x0: np.ndarray | None = None, callback: Callback | None = None, *,
+             problem: Problem, steps: np.ndarray | None = None, jit: bool = False,
+             temperature: float = Smoothing.temperature,
+             abs_smoothing: float = Smoothing.abs_smoothing, width: float = Smoothing.width,
+             tol: float = 1e-6, max_iter: int = 200) -> OptimizeResult:
+    """Minimise ``problem``'s loss with IPOPT on its smooth form, from ``x0``.
+
+    The start is evaluated first (exact loss), then IPOPT runs once; its end
+    point is scored by the exact loss and the better of the two is returned.
+
+    Parameters
+    ----------
+    fun
+        The exact batched loss (``problem.loss`` on the problem's space).
+    dim, budget, rng, x0, callback
+        As for every optimiser; ``rng`` is unused (the method is deterministic).
+    problem
+        The Problem whose smooth form IPOPT solves.
+    steps
+        Accepted for a uniform call and unused.
+    jit
+        Compile the NLP with the C compiler first.
+    temperature, abs_smoothing, width
+        The surrogates' sharpness (`objectives.smooth.Smoothing`).
+    tol, max_iter
+        IPOPT's tolerance and iteration cap.
+
+    Raises
+    ------
+    SpecError
+        If a tuned parameter is an integer (a rule consequent).
+    """
+    integers = [p.name for p in problem.space.parameters if p.integer]
+    if integers:
+        raise SpecError("optimiser.name", "ipopt cannot tune integer parameters (rule "
+                        f"consequents: {', '.join(integers[:3])}{', ...' if len(integers) > 3 else ''}); "
+                        "use cmaes, or hybrid, which holds them at its global search's best")
+    tracker = BestTracker(fun, dim, budget, callback)
+    start = start_point(x0, dim)
+    polisher = Polisher(problem, Smoothing(temperature, abs_smoothing, width), jit, tol,
+                        max_iter)
+
+    def solve() -> tuple[bool, str]:
+        tracker(start[None, :])
+        tracker.end_iteration()
+        status = polisher.polish(tracker, start, tracker.remaining)
+        return status == "Solve_Succeeded", f"ipopt: {status}"
+
+    return tracker.run(solve)
