@@ -25,9 +25,9 @@ objective gradient counts 2 (the forward pass and one reverse sweep) and a
 constraint Jacobian counts ``1 + min(P, C)`` (the forward pass and one sweep per
 parameter or per constraint, whichever is fewer: CasADi's choice), for P free
 parameters and C constraints. IPOPT's iteration limit is set from the remaining
-budget at the cost of one iteration with one backtracking trial point; a line
-search that backtracks more can overrun the budget by a few simulations, which
-are counted.
+budget at the cost of one iteration with two trial points (the mean we measured
+on the robot); a line search that backtracks more can overrun the budget by a few
+simulations, which are counted.
 """
 
 from __future__ import annotations
@@ -196,8 +196,8 @@ class Polisher:
 
     @property
     def simulations_per_iteration(self) -> int:
-        """Simulations of one IPOPT iteration with one backtracking trial (module docstring)."""
-        return 2 * (1 + 1) + 2 + 1 + min(self.n_free, self.n_constraints)
+        """Simulations of one IPOPT iteration with two trial points (module docstring)."""
+        return 3 * (1 + 1) + 2 + 1 + min(self.n_free, self.n_constraints)
 
     def polish(self, tracker: BestTracker, z0: np.ndarray, budget: int) -> str:
         """Polish from ``z0``, charge ``tracker`` and score the end point by its exact loss.
