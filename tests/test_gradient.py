@@ -37,17 +37,17 @@ def test_gradients_match_central_finite_differences() -> None:
     problem = pid_problem()
     smooth = smooth_problem(problem, Smoothing())
     outputs = ca.vertcat(smooth.cost, smooth.constraints)
-    f = ca.Function("f", [smooth.z, smooth.fixed], [outputs, ca.jacobian(outputs, smooth.z)])
+    f = ca.Function("f", [smooth.z], [outputs, ca.jacobian(outputs, smooth.z)])
     z0 = tuned_point(problem)
     # the tilt step saturates the motors: the gradient is exact on each side of the clip
     assert problem.simulate(problem.candidate_values(z0[None])).u.max() == 20
-    value, jac = (np.array(v) for v in f(z0, []))
+    value, jac = (np.array(v) for v in f(z0))
     h = 1e-6
     for i in range(z0.size):
         up, down = z0.copy(), z0.copy()
         up[i] += h
         down[i] -= h
-        fd = (np.array(f(up, [])[0]) - np.array(f(down, [])[0])).ravel() / (2 * h)
+        fd = (np.array(f(up)[0]) - np.array(f(down)[0])).ravel() / (2 * h)
         np.testing.assert_allclose(jac[:, i], fd, rtol=1e-5,
                                    atol=1e-7 * max(1.0, np.abs(value).max()))
 
@@ -58,9 +58,9 @@ def test_smooth_surrogates_track_the_exact_metrics() -> None:
     smooth = smooth_problem(problem, smoothing)
     import casadi as ca
 
-    f = ca.Function("f", [smooth.z, smooth.fixed], [smooth.cost, smooth.constraints])
+    f = ca.Function("f", [smooth.z], [smooth.cost, smooth.constraints])
     z0 = tuned_point(problem)
-    cost, g = (np.array(v).ravel() for v in f(z0, []))
+    cost, g = (np.array(v).ravel() for v in f(z0))
     exact = problem.assess(problem.simulate(problem.candidate_values(z0[None])), tightened=True)
     assert cost[0] == pytest.approx(exact.cost[0], rel=2e-3)
     margin = problem.spec.margin

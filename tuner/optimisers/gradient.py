@@ -58,8 +58,6 @@ class SmoothProblem:
     ----------
     z
         ``MX`` symbol of the free (continuous) unit-cube coordinates.
-    fixed
-        ``MX`` symbol of the unit-cube coordinates held fixed (integer parameters).
     free
         Indices into the space of the coordinates in ``z``.
     cost
@@ -71,20 +69,23 @@ class SmoothProblem:
     """
 
     z: Any
-    fixed: Any
     free: np.ndarray
     cost: Any
     constraints: Any
     labels: tuple[str, ...]
 
     def function(self) -> Any:
-        """``casadi.Function`` ``(z, fixed) -> (cost, constraints)``."""
-        return ca.Function("smooth", [self.z, self.fixed], [self.cost, self.constraints],
-                           ["z", "fixed"], ["cost", "g"])
+        """``casadi.Function`` ``(z) -> (cost, constraints)``."""
+        return ca.Function("smooth", [self.z], [self.cost, self.constraints], ["z"],
+                           ["cost", "g"])
 
 
-def smooth_problem(problem: Problem, smoothing: Smoothing) -> SmoothProblem:
+def smooth_problem(problem: Problem, smoothing: Smoothing,
+                   held: dict[str, float] | None = None) -> SmoothProblem:
     """Build the smooth cost and constraints of ``problem`` over its unit cube.
+
+    Integer parameters (rule consequents) are not variables: ``held`` gives
+    their values, which enter the closed loop as numbers.
 
     Raises
     ------
@@ -94,14 +95,11 @@ def smooth_problem(problem: Problem, smoothing: Smoothing) -> SmoothProblem:
     ops = casadi_ops()
     space = problem.space
     free = np.array([i for i, p in enumerate(space.parameters) if not p.integer], dtype=int)
-    held = np.array([i for i, p in enumerate(space.parameters) if p.integer], dtype=int)
     z = ca.MX.sym("z", free.size)
-    fixed = ca.MX.sym("fixed", held.size)
-    coordinate = {int(i): z[k] for k, i in enumerate(free)}
-    coordinate.update({int(i): fixed[k] for k, i in enumerate(held)})
-    # an integer parameter is held at its exact (rounded) value
-    values = {p.name: ca.round(p.decode_smooth(coordinate[i], ops)) if p.integer
-              else p.decode_smooth(coordinate[i], ops) for i, p in enumerate(space.parameters)}
+    values: dict[str, Any] = {p.name: (held or {})[p.name] for p in space.parameters
+                              if p.integer}
+    values.update({space.parameters[i].name: space.parameters[i].decode_smooth(z[k], ops)
+                   for k, i in enumerate(free)})
     for index, term in enumerate(problem.spec.cost):
         if term.metric not in SMOOTH_VALUES:
             raise SpecError(f"objective.cost[{index}].metric",
@@ -150,8 +148,7 @@ def smooth_problem(problem: Problem, smoothing: Smoothing) -> SmoothProblem:
                                         **smoothing_args)
             constraints.append(g)
             labels.append(f"{c.scenario}.{c.signal}.{c.metric}")
-    return SmoothProblem(z, fixed, free, ca.MX(cost), ca.vertcat(*constraints),
-                         tuple(labels))
+    return SmoothProblem(z, free, ca.MX(cost), ca.vertcat(*constraints), tuple(labels))
 
 
 class Polisher:
@@ -163,6 +160,8 @@ class Polisher:
         The problem (its space: the parameters to tune).
     smoothing
         The surrogates' sharpness.
+    held
+        Values of the integer parameters, held while the others are polished.
     jit
         Compile the NLP's functions with the C compiler (CasADi's ``shell``
         compiler) before solving; needs a compiler on the PATH.
@@ -172,16 +171,16 @@ class Polisher:
         Cap on IPOPT iterations per start (the budget may lower it).
     """
 
-    def __init__(self, problem: Problem, smoothing: Smoothing, jit: bool = False,
+    def __init__(self, problem: Problem, smoothing: Smoothing,
+                 held: dict[str, float] | None = None, jit: bool = False,
                  tol: float = 1e-6, max_iter: int = 200) -> None:
-        self.smooth = smooth_problem(problem, smoothing)
+        self.smooth = smooth_problem(problem, smoothing, held)
         self.n_free = int(self.smooth.free.size)
         self.n_constraints = int(self.smooth.constraints.numel())
         self._max_iter = max_iter
         self._function = self.smooth.function()
         scale = ca.MX.sym("cost_scale")
-        held = int(self.smooth.fixed.numel())
-        nlp = {"x": self.smooth.z, "p": ca.vertcat(self.smooth.fixed, scale),
+        nlp = {"x": self.smooth.z, "p": scale,
                "f": self.smooth.cost / scale, "g": self.smooth.constraints}
         options: dict[str, Any] = {
             "print_time": False,
@@ -190,7 +189,7 @@ class Polisher:
         if jit:
             options.update({"jit": True, "compiler": "shell",
                             "jit_options": {"flags": ["-O1"], "verbose": False}})
-        self._limit = _IterationLimit(self.n_free, self.n_constraints, held + 1)
+        self._limit = _IterationLimit(self.n_free, self.n_constraints, 1)
         options["iteration_callback"] = self._limit
         self._solver = ca.nlpsol("polish", "ipopt", nlp, options)
 
@@ -219,8 +218,7 @@ class Polisher:
 
     def evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """Smooth cost and ``(C,)`` constraints at a full unit-cube point ``z``."""
-        free, fixed = self._split(z)
-        cost, g = self._function(free, fixed)
+        cost, g = self._function(np.asarray(z)[self.smooth.free])
         return float(cost), np.array(g).ravel()
 
     def solve(self, z0: np.ndarray, budget: int) -> tuple[np.ndarray, int, str]:
@@ -229,40 +227,39 @@ class Polisher:
         Returns
         -------
         z, simulations, status
-            The end point (full unit-cube vector, inside the cube), the simulations
+            The end point (full unit-cube vector, inside the cube): the lowest-cost
+            iterate that met every smooth constraint, else the last; the simulations
             spent (counted as in the module docstring) and IPOPT's return status.
         """
-        free, fixed = self._split(z0)
         cost0, _ = self.evaluate(z0)
         scale = abs(cost0) if np.isfinite(cost0) and cost0 != 0 else 1.0
-        self._limit.iterations = max(1, min(self._max_iter,
-                                            (budget - 1) // self.simulations_per_iteration))
-        self._limit.seen = 0
-        out = self._solver(x0=free, p=np.append(fixed, scale), lbx=0.0, ubx=1.0,
+        self._limit.start(max(1, min(self._max_iter,
+                                     (budget - 1) // self.simulations_per_iteration)))
+        out = self._solver(x0=np.asarray(z0)[self.smooth.free], p=scale, lbx=0.0, ubx=1.0,
                            lbg=-np.inf, ubg=0.0)
         stats = self._solver.stats()
         simulations = (1 + stats["n_call_nlp_f"] + stats["n_call_nlp_g"]
                        + 2 * stats["n_call_nlp_grad_f"]
                        + (1 + min(self.n_free, self.n_constraints)) * stats["n_call_nlp_jac_g"])
         z = np.array(z0, dtype=float)
-        z[self.smooth.free] = np.clip(np.array(out["x"]).ravel(), 0.0, 1.0)
+        end = np.array(out["x"]).ravel() if self._limit.best is None else self._limit.best[1]
+        z[self.smooth.free] = np.clip(end, 0.0, 1.0)
         return z, simulations, str(stats["return_status"])
-
-    def _split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        held = np.setdiff1d(np.arange(len(z)), self.smooth.free)
-        return np.asarray(z)[self.smooth.free], np.asarray(z)[held]
-
 
 
 class _IterationLimit(ca.Callback):
-    """IPOPT's iteration callback: asks it to stop once ``iterations`` are done."""
+    """IPOPT's iteration callback: stops it after ``iterations`` and keeps its best iterate.
+
+    ``best`` is ``(scaled cost, x)`` of the lowest-cost iterate that met every
+    smooth constraint (None if none did): an interior-point method's last iterate
+    need not be feasible when the iteration limit stops it.
+    """
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
         self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1,
                        "p": np_, "lam_p": np_}
-        self.iterations = 1
-        self.seen = 0
+        self.start(1)
         self.construct("iteration_limit", {})
 
     def get_n_in(self) -> int:
@@ -280,7 +277,18 @@ class _IterationLimit(ca.Callback):
     def get_sparsity_in(self, i: int) -> Any:
         return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
 
+    def start(self, iterations: int) -> None:
+        """Allow ``iterations`` more iterations and forget the previous run."""
+        self.iterations = iterations
+        self.seen = 0
+        self.best: tuple[float, np.ndarray] | None = None
+
     def eval(self, arg: Any) -> list[int]:
+        values = dict(zip((ca.nlpsol_out(i) for i in range(ca.nlpsol_n_out())), arg))
+        g = np.array(values["g"]).ravel()
+        f = float(values["f"])
+        if (g.size == 0 or g.max() <= 0) and (self.best is None or f < self.best[0]):
+            self.best = (f, np.array(values["x"]).ravel())
         self.seen += 1  # the first call is the start point (iteration 0)
         return [int(self.seen > self.iterations)]
 
@@ -325,8 +333,8 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
                         "use cmaes, or hybrid, which holds them at its global search's best")
     tracker = BestTracker(fun, dim, budget, callback)
     start = start_point(x0, dim)
-    polisher = Polisher(problem, Smoothing(temperature, abs_smoothing, width), jit, tol,
-                        max_iter)
+    polisher = Polisher(problem, Smoothing(temperature, abs_smoothing, width), jit=jit,
+                        tol=tol, max_iter=max_iter)
 
     def solve() -> tuple[bool, str]:
         tracker(start[None, :])

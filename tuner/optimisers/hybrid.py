@@ -26,7 +26,7 @@ __all__ = ["minimize"]
 def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
              x0: np.ndarray | None = None, callback: Callback | None = None, *,
              problem: Problem, steps: np.ndarray | None = None, global_share: float = 0.5,
-             starts: int = 3, popsize: int | None = None, sigma0: float = 0.3,
+             starts: int = 2, popsize: int | None = None, sigma0: float = 0.3,
              jit: bool = False, temperature: float = Smoothing.temperature,
              abs_smoothing: float = Smoothing.abs_smoothing, width: float = Smoothing.width,
              tol: float = 1e-6, max_iter: int = 200) -> OptimizeResult:
@@ -75,12 +75,18 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
                        popsize=popsize, sigma0=sigma0)
         if halted:
             raise halted[0]
-        polisher = Polisher(problem, Smoothing(temperature, abs_smoothing, width), jit, tol,
-                            max_iter)
+        smoothing = Smoothing(temperature, abs_smoothing, width)
+        integers = [p for p in problem.space.parameters if p.integer]
+        shared = None if integers else Polisher(problem, smoothing, jit=jit, tol=tol,
+                                                max_iter=max_iter)
         statuses = []
         for i, z in enumerate(_best_distinct(seen, starts)):
             if tracker.remaining < 2:
                 break
+            decoded = problem.space.decode(z[None, :])
+            held = {p.name: float(decoded[p.name][0]) for p in integers}
+            polisher = shared or Polisher(problem, smoothing, held, jit=jit, tol=tol,
+                                          max_iter=max_iter)
             statuses.append(polisher.polish(tracker, z, tracker.remaining // (starts - i)))
         return False, "hybrid: cmaes, then ipopt " + ", ".join(statuses)
 
