@@ -20,13 +20,16 @@ the start.
 Counting simulations (the budget's unit: one candidate on every scenario)
 -------------------------------------------------------------------------
 A call of IPOPT's objective or constraint function is one simulation. A
-derivative sweep through the rollout costs about as much as a simulation, so an
-objective gradient counts 2 (the forward pass and one reverse sweep) and a
-constraint Jacobian counts ``1 + min(P, C)`` (the forward pass and one sweep per
-parameter or per constraint, whichever is fewer: CasADi's choice), for P free
-parameters and C constraints. IPOPT's iteration limit is set from the remaining
-budget at the cost of one iteration with two trial points (the mean we measured
-on the robot); a line search that backtracks more can overrun the budget by a few
+derivative sweep through the rollout is charged what it costs in wall time,
+measured on the robot: a reverse sweep ``REVERSE_SWEEP`` (5) simulations, a
+forward sweep ``FORWARD_SWEEP`` (2). An objective gradient (one forward pass and
+one reverse sweep) counts 6; a constraint Jacobian counts
+``1 + min(2 P, 5 C)`` for P free parameters and C constraints (P forward or C
+reverse sweeps, whichever is cheaper). The scoring of the end point by the exact
+loss is one more. IPOPT's iteration limit is set from the remaining budget at the
+cost of one iteration with two trial points (the mean we measured on the robot);
+a polish whose budget does not cover one iteration is not started, and a line
+search that backtracks more than that can overrun the budget by a few
 simulations, which are counted.
 """
 
@@ -40,6 +43,7 @@ import numpy as np
 
 from objectives.smooth import (SMOOTH_VALUES, Smoothing, input_constraint, input_value,
                                response_constraint, response_value)
+from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.errors import SpecError
 from tuner.ops import casadi_ops
 from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeResult,
@@ -47,7 +51,12 @@ from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeRes
 from tuner.problem import Problem
 from tuner.rollout import closed_loop
 
-__all__ = ["SmoothProblem", "smooth_problem", "Polisher", "minimize"]
+__all__ = ["SmoothProblem", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
+           "REVERSE_SWEEP"]
+
+#: Simulations a forward / a reverse derivative sweep through the rollout is charged
+#: (its wall time over one objective evaluation's: 1.7 and 5 on the robot's PID loops).
+FORWARD_SWEEP, REVERSE_SWEEP = 2, 5
 
 
 @dataclass(frozen=True)
@@ -90,7 +99,7 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
     Raises
     ------
     SpecError
-        If a cost term's metric has no smooth form.
+        If a loop cannot run on CasADi or a cost term's metric has no smooth form.
     """
     ops = casadi_ops()
     space = problem.space
@@ -100,6 +109,10 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
                               if p.integer}
     values.update({space.parameters[i].name: space.parameters[i].decode_smooth(z[k], ops)
                    for k, i in enumerate(free)})
+    for index, loop in enumerate(problem.controller.loops):
+        if isinstance(loop, FuzzyLoop):
+            raise SpecError(f"controller.loops[{index}]", f"fuzzy loop {loop.name!r} does not "
+                            "run on the CasADi backend, which the gradient optimisers need")
     for index, term in enumerate(problem.spec.cost):
         if term.metric not in SMOOTH_VALUES:
             raise SpecError(f"objective.cost[{index}].metric",
@@ -196,7 +209,15 @@ class Polisher:
     @property
     def simulations_per_iteration(self) -> int:
         """Simulations of one IPOPT iteration with two trial points (module docstring)."""
-        return 3 * (1 + 1) + 2 + 1 + min(self.n_free, self.n_constraints)
+        return 3 * (1 + 1) + self._gradient_cost + self._jacobian_cost
+
+    @property
+    def _gradient_cost(self) -> int:
+        return 1 + REVERSE_SWEEP
+
+    @property
+    def _jacobian_cost(self) -> int:
+        return 1 + min(FORWARD_SWEEP * self.n_free, REVERSE_SWEEP * self.n_constraints)
 
     def polish(self, tracker: BestTracker, z0: np.ndarray, budget: int) -> str:
         """Polish from ``z0``, charge ``tracker`` and score the end point by its exact loss.
@@ -210,7 +231,10 @@ class Polisher:
         str
             IPOPT's return status.
         """
-        z, simulations, status = self.solve(z0, min(budget, tracker.remaining) - 1)
+        budget = min(budget, tracker.remaining) - 1
+        if budget < 1 + self.simulations_per_iteration:
+            return "not started (budget below one iteration)"
+        z, simulations, status = self.solve(z0, budget)
         tracker(z[None, :])
         tracker.charge(simulations)
         tracker.end_iteration()
@@ -239,8 +263,8 @@ class Polisher:
                            lbg=-np.inf, ubg=0.0)
         stats = self._solver.stats()
         simulations = (1 + stats["n_call_nlp_f"] + stats["n_call_nlp_g"]
-                       + 2 * stats["n_call_nlp_grad_f"]
-                       + (1 + min(self.n_free, self.n_constraints)) * stats["n_call_nlp_jac_g"])
+                       + self._gradient_cost * stats["n_call_nlp_grad_f"]
+                       + self._jacobian_cost * stats["n_call_nlp_jac_g"])
         z = np.array(z0, dtype=float)
         end = np.array(out["x"]).ravel() if self._limit.best is None else self._limit.best[1]
         z[self.smooth.free] = np.clip(end, 0.0, 1.0)
