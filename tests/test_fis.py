@@ -350,6 +350,6 @@ def test_fuzzylite_gaussian_sets_agree_up_to_its_firing_threshold(tmp_path, monk
     gu = abs(values["position.gu"])
     assert np.max(np.abs(got - _loop_output(loop, values, e, de))) < 1e-4 * gu
     firing = FuzzySystem.firing
-    monkeypatch.setattr(FuzzySystem, "firing", lambda self, a, b: np.where(
-        firing(self, a, b) > 1e-6, firing(self, a, b), 0.0))
+    monkeypatch.setattr(FuzzySystem, "firing", lambda self, a, b, ops: np.where(
+        firing(self, a, b, ops) > 1e-6, firing(self, a, b, ops), 0.0))
     np.testing.assert_allclose(got, _loop_output(loop, values, e, de), rtol=0, atol=1e-9)

@@ -243,7 +243,8 @@ def sk_partition(shape: str, u: np.ndarray, centres: np.ndarray, spread: float
 def test_memberships_match_skfuzzy(shape: str, spread: float) -> None:
     u = np.linspace(-1, 1, 4001)
     for centres in (EVEN, TUNED, np.array([-0.9, -0.7, 0.1, 0.2, 0.95])):
-        ours = Partition(shape, LABELS[:len(centres)]).memberships(u, centres, spread)
+        partition = Partition(shape, LABELS[:len(centres)])
+        ours = partition.memberships(u[:, None], partition.row_parameters(centres[None], spread))
         np.testing.assert_allclose(ours.T, sk_partition(shape, u, centres, spread),
                                    rtol=0, atol=1e-12)
 
@@ -254,12 +255,12 @@ def test_membership_parameters_directly() -> None:
     left, right = np.array([True, False, False]), np.array([False, False, True])
     a, b, c, d = np.array([-1.0, -0.6, 0.2]), np.array([-0.8, -0.2, 0.5]), \
         np.array([-0.5, 0.1, 0.6]), np.array([-0.1, 0.4, 0.9])
-    mu = membership("trapezoid", u, (a, b, c, d), left, right)
+    mu = membership("trapezoid", u[:, None], (a, b, c, d), left, right)
     np.testing.assert_allclose(mu[:, 0], fz.trapmf(u, [-9, -9, -0.5, -0.1]), atol=1e-12)
     np.testing.assert_allclose(mu[:, 1], fz.trapmf(u, [-0.6, -0.2, 0.1, 0.4]), atol=1e-12)
     np.testing.assert_allclose(mu[:, 2], fz.trapmf(u, [0.2, 0.5, 9, 9]), atol=1e-12)
     mean, sigma = np.array([-0.5, 0.0, 0.7]), np.array([0.1, 0.3, 0.05])
-    mu = membership("gaussian", u, (mean, sigma), left, right)
+    mu = membership("gaussian", u[:, None], (mean, sigma), left, right)
     np.testing.assert_allclose(mu[:, 1], fz.gaussmf(u, 0.0, 0.3), atol=1e-12)
     np.testing.assert_allclose(mu[:, 0], fz.gauss2mf(u, -9, 0.1, -0.5, 0.1), atol=1e-12)
     np.testing.assert_allclose(mu[:, 2], fz.gauss2mf(u, 0.7, 0.05, 9, 0.05), atol=1e-12)
@@ -463,8 +464,8 @@ def test_triangle_partition_is_ruspini() -> None:
         for _ in range(5):
             c = np.sort(rng.uniform(-1, 1, n))
             assert np.all(np.diff(c) > 0)
-            mu = Partition("triangle", LABELS[:n] if n <= 7 else tuple("abcdefghi")[:n]
-                           ).memberships(u, c, 0.0)
+            partition = Partition("triangle", LABELS[:n] if n <= 7 else tuple("abcdefghi")[:n])
+            mu = partition.memberships(u[:, None], partition.row_parameters(c[None], 0.0))
             np.testing.assert_allclose(mu.sum(axis=1), 1.0, rtol=0, atol=1e-12)
             assert mu.min() >= 0.0 and mu.max() <= 1.0
 

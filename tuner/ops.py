@@ -7,6 +7,11 @@ CasADi column vectors of shape ``(n, 1)``.
 A vector is split into its components with ``ops.unpack`` and put back together
 with ``ops.pack``; a NumPy component is a ``(K,)`` array, a CasADi component a
 scalar expression.
+
+Formulas over several items per row (the sets of a fuzzy partition, say) use a
+*row* layout instead: ``ops.row`` puts components side by side, ``(K, n)`` on
+NumPy and ``(1, n)`` on CasADi, so slices ``a[:, i:j]``, products ``a @ M`` with a
+constant matrix and elementwise operations read the same on both backends.
 """
 
 from __future__ import annotations
@@ -37,6 +42,9 @@ class Ops:
         Split a batch ``(K, n)`` (or a column ``(n, 1)``) into its n components.
     pack
         Inverse of ``unpack``: components back into ``(K, n)`` (or ``(n, 1)``).
+    row
+        Components side by side as a row layout: ``(K, n)`` on NumPy (``(1, n)``
+        when every component is a scalar), ``(1, n)`` on CasADi.
     """
 
     name: str
@@ -53,6 +61,7 @@ class Ops:
     where: Callable[[Any, Any, Any], Any]
     unpack: Callable[[Any], list]
     pack: Callable[[Sequence[Any]], Any]
+    row: Callable[[Sequence[Any]], Any]
 
     def clip(self, value: Any, low: Any, high: Any) -> Any:
         """Clamp ``value`` elementwise to ``[low, high]``."""
@@ -82,6 +91,7 @@ NUMPY = Ops(
     where=np.where,
     unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
     pack=_numpy_pack,
+    row=lambda components: np.atleast_2d(_numpy_pack(components)),
 )
 
 
@@ -104,4 +114,5 @@ def casadi_ops() -> Ops:
         where=ca.if_else,
         unpack=lambda x: [x[i] for i in range(x.shape[0])],
         pack=lambda components: ca.vertcat(*components),
+        row=lambda components: ca.horzcat(*components),
     )

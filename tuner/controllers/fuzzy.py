@@ -37,63 +37,83 @@ Sugeno (zero order)
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["SHAPES", "Partition", "RuleGroups", "FuzzySystem", "membership", "partition_parameters",
-           "generated_rules"]
+from tuner.ops import NUMPY, Ops
+
+__all__ = ["SHAPES", "Partition", "RuleGroups", "Inference", "FuzzySystem", "membership",
+           "partition_parameters", "generated_rules"]
 
 SHAPES = ("triangle", "trapezoid", "gaussian")
 _TINY = 1e-12
 
 
-def membership(shape: str, x: np.ndarray, params: tuple[np.ndarray, ...],
-               open_left: np.ndarray, open_right: np.ndarray) -> np.ndarray:
-    """Membership of ``x`` (R,) in n sets, ``(R, n)``.
+def membership(shape: str, x: Any, params: tuple[Any, ...], open_left: Any, open_right: Any,
+               ops: Ops = NUMPY) -> Any:
+    """Membership of ``x`` in sets, elementwise (any backend).
 
     Parameters
     ----------
     shape
         ``triangle`` (a, b, c), ``trapezoid`` (a, b, c, d) or ``gaussian`` (mean, sigma).
+    x
+        Inputs as a column, ``(R, 1)`` (``(1, 1)`` on CasADi), against parameters of
+        n sets each ``(R|1, n)``: the result is ``(R, n)``. Any shapes that broadcast
+        work the same way (a grid row ``(1, G)`` against one set's ``(R|1, 1)``).
     params
-        The shape's parameters, each ``(n,)`` or ``(R, n)``, on the universe's scale.
+        The shape's parameters, on the universe's scale.
     open_left, open_right
-        ``(n,)`` booleans: the set is a shoulder on that side.
+        Booleans broadcastable like ``params``: the set is a shoulder on that side.
     """
-    x = np.asarray(x, dtype=float)[:, None]
     if shape == "gaussian":
         mean, sigma = params
-        mu = np.exp(-0.5 * ((x - mean) / np.maximum(sigma, _TINY)) ** 2)
-        mu = np.where(open_left & (x <= mean), 1.0, mu)
-        return np.where(open_right & (x >= mean), 1.0, mu)
+        z = (x - mean) / ops.fmax(sigma, _TINY)
+        mu = ops.exp(-0.5 * (z * z))
+        mu = ops.where(open_left * (x <= mean), 1.0, mu)
+        return ops.where(open_right * (x >= mean), 1.0, mu)
     if shape == "triangle":
         a, b, c = params
         top_left, top_right = b, b
     else:
         a, top_left, top_right, c = params
-    rise = np.where(open_left, 1.0, (x - a) / np.maximum(top_left - a, _TINY))
-    fall = np.where(open_right, 1.0, (c - x) / np.maximum(c - top_right, _TINY))
-    return np.clip(np.minimum(rise, fall), 0.0, 1.0)
+    rise = ops.where(open_left, 1.0, (x - a) / ops.fmax(top_left - a, _TINY))
+    fall = ops.where(open_right, 1.0, (c - x) / ops.fmax(c - top_right, _TINY))
+    return ops.clip(ops.fmin(rise, fall), 0.0, 1.0)
 
 
-def partition_parameters(shape: str, centres: np.ndarray, spread: np.ndarray | float
-                         ) -> tuple[np.ndarray, ...]:
-    """Shape parameters of an ordered partition from its centres ``(..., n)``.
+def partition_parameters(shape: str, centres: Any, spread: Any) -> tuple[Any, ...]:
+    """Shape parameters of an ordered partition from its centres (any backend).
 
-    ``spread`` is the trapezoid's plateau fraction or the Gaussian's width factor
-    (ignored for triangles). Returns arrays shaped like ``centres``.
+    ``centres`` is ``(n,)``, ``(R, n)`` or a CasADi row ``(1, n)``; ``spread``, the
+    trapezoid's plateau fraction or the Gaussian's width factor (ignored for
+    triangles), is a scalar or a column ``(R, 1)``. Returns arrays shaped like
+    ``centres``. The gaps to the neighbours are linear in the centres (the end sets
+    take their one neighbour's gap on both sides).
     """
-    gaps = np.diff(centres, axis=-1)
-    left_gap = np.concatenate([gaps[..., :1], gaps], axis=-1)
-    right_gap = np.concatenate([gaps, gaps[..., -1:]], axis=-1)
+    left_gap, right_gap = (centres @ m for m in _gap_maps(np.shape(centres)[-1]))
     a, c = centres - left_gap, centres + right_gap
     if shape == "triangle":
         return a, centres, c
-    spread = np.asarray(spread, dtype=float)[..., None] if np.ndim(spread) else spread
     if shape == "trapezoid":
         return a, centres - spread * left_gap, centres + spread * right_gap, c
     return centres, spread * 0.5 * (left_gap + right_gap)
+
+
+@functools.lru_cache(maxsize=None)
+def _gap_maps(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(n, n)`` matrices taking centres to the gap on the left and on the right of each."""
+    gaps = np.diff(np.eye(n), axis=1)  # centres @ gaps = np.diff(centres)
+    return gaps[:, [0] + list(range(n - 1))], gaps[:, list(range(n - 1)) + [n - 2]]
+
+
+@functools.lru_cache(maxsize=None)
+def _pairs(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(n1, n1 n2)`` and ``(n2, n1 n2)``: memberships to cell ``i n2 + j``'s two terms."""
+    return np.kron(np.eye(n1), np.ones((1, n2))), np.kron(np.ones((1, n1)), np.eye(n2))
 
 
 def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
@@ -105,6 +125,11 @@ def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
     i = np.arange(n_first)[:, None] - (n_first - 1) // 2
     j = np.arange(n_second)[None, :] - (n_second - 1) // 2
     return np.clip(i + j + (n_out - 1) // 2, 0, n_out - 1)
+
+
+def _total(a: Any) -> Any:
+    """Sum over the items of a row layout ``(R, n)``, as a column ``(R, 1)`` (any backend)."""
+    return a @ np.ones((a.shape[1], 1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,6 +147,8 @@ class RuleGroups:
         ``(R|1, n1 n2)`` True where a cell holds a rule.
     consequent
         ``(R|1, n1 n2)`` output set index per cell (0 where no rule).
+    code
+        ``(R|1, n1 n2)`` output set index per cell, ``n_out`` where no rule.
     order
         ``(R|1, n1 n2)`` the cells sorted by consequent.
     starts
@@ -132,6 +159,7 @@ class RuleGroups:
 
     fired: np.ndarray
     consequent: np.ndarray
+    code: np.ndarray
     order: np.ndarray
     starts: np.ndarray
     nonempty: np.ndarray
@@ -150,15 +178,28 @@ class RuleGroups:
         count = np.stack([np.searchsorted(row, sets, side="right") for row in ranked]) - first
         nonempty = count > 0
         offsets = (np.arange(flat.shape[0]) * flat.shape[1])[:, None]
-        return cls(flat >= 0, np.maximum(flat, 0), order, (first + offsets)[nonempty],
+        return cls(flat >= 0, np.maximum(flat, 0), key, order, (first + offsets)[nonempty],
                    nonempty)
 
-    def strength(self, w: np.ndarray) -> np.ndarray:
-        """``(R, n_out)``: each output set's largest firing strength among ``w`` ``(R, n1 n2)``."""
+    def strength(self, w: Any, ops: Ops = NUMPY) -> Any:
+        """``(R, n_out)``: each output set's largest firing strength among ``w`` ``(R, n1 n2)``.
+
+        One maximum, two implementations of the reduction: on NumPy one
+        ``np.maximum.reduceat`` over the sorted cells (no Python loop over rules); on
+        CasADi (one table, one row) a fold of ``ops.fmax`` over each set's cells.
+        """
+        n_out = self.nonempty.shape[1]
+        if ops.name != "numpy":
+            sets = []
+            for k in range(n_out):
+                cells = np.flatnonzero(self.code[0] == k)
+                sets.append(functools.reduce(ops.fmax, [w[:, c] for c in cells])
+                            if cells.size else 0.0)
+            return ops.row(sets)
         rows = w.shape[0]
         order = np.broadcast_to(self.order, w.shape)
         ranked = np.take_along_axis(w, order, axis=1)
-        out = np.zeros((rows, self.nonempty.shape[1]))
+        out = np.zeros((rows, n_out))
         if self.order.shape[0] == 1:
             starts = self.starts  # one table for every row: group along the cells
             out[:, self.nonempty[0]] = np.maximum.reduceat(ranked, starts, axis=1)
@@ -263,22 +304,63 @@ class Partition:
             return None
         return b
 
-    def triangle_peaks(self, centres: np.ndarray | None) -> np.ndarray | None:
-        """Peaks ``(R|1, n)`` when this is a triangle partition (derived, or explicit
-        and shaped like one), else None."""
+    def triangle_peaks(self, centres: Any) -> Any:
+        """Peaks ``(R|1, n)`` when this is a triangle partition (derived, with centres
+        given as rows ``(R|1, n)``, or explicit and shaped like one), else None."""
         if self.shape != "triangle":
             return None
-        peaks = self.triangle_centres() if self.is_explicit else centres
-        return None if peaks is None else np.atleast_2d(peaks)
+        if not self.is_explicit:
+            return centres
+        peaks = self.triangle_centres()
+        return None if peaks is None else peaks[None, :]
 
-    def memberships(self, x: np.ndarray, centres: np.ndarray,
-                    spread: np.ndarray | float) -> np.ndarray:
-        """``(R, n)`` memberships of ``x`` (R,) for centres ``(n,)`` or ``(R, n)``.
+    def row_parameters(self, centres: Any, spread: Any) -> tuple[Any, ...]:
+        """Shape parameters as rows ``(R|1, n)`` (any backend), for centres ``(R|1, n)``
+        and a spread that is a scalar or a column ``(R|1, 1)``."""
+        if self.is_explicit:
+            return tuple(p[None, :] for p in self.parameters(centres, spread))
+        return partition_parameters(self.shape, centres, spread)
 
-        An explicit partition ignores ``centres`` and ``spread``.
-        """
-        params = self.parameters(centres, spread)
-        return membership(self.shape, x, params, self.open_left, self.open_right)
+    def memberships(self, x: Any, params: tuple[Any, ...], ops: Ops = NUMPY) -> Any:
+        """``(R, n)`` memberships of a column of inputs ``x`` ``(R, 1)`` in these sets,
+        for shape parameters ``(R|1, n)`` each (``row_parameters``)."""
+        return membership(self.shape, x, params, self.open_left[None, :],
+                          self.open_right[None, :], ops)
+
+
+@dataclass(frozen=True, eq=False)
+class Inference:
+    """What a fuzzy system evaluates with, derived once per simulation by ``FuzzySystem.prepare``.
+
+    Rows ``R`` are candidates (NumPy; 1 on CasADi); a quantity shared by every row
+    has one row.
+
+    Attributes
+    ----------
+    first, second
+        Shape parameters of the input sets, ``(R|1, n)`` each.
+    peaks
+        Per input, its triangle peaks ``(R|1, n)`` when the four-rule NumPy path
+        applies to it (see ``FuzzySystem.evaluate``), else None.
+    rules
+        The rule table, grouped by consequent.
+    triangle
+        Mamdani centroid over a triangle output partition: ``_triangle_weights`` of
+        its peaks, for the exact centroid; else None.
+    output
+        Other Mamdani systems: one ``(R|1, G)`` array per output set, its membership
+        on the output grid; else None.
+    singletons
+        Sugeno output values ``(R|1, n_out)``; None for Mamdani.
+    """
+
+    first: tuple[Any, ...]
+    second: tuple[Any, ...]
+    peaks: tuple[Any, Any]
+    rules: RuleGroups
+    triangle: tuple[Any, ...] | None
+    output: tuple[Any, ...] | None
+    singletons: Any
 
 
 @dataclass(frozen=True)
@@ -316,167 +398,301 @@ class FuzzySystem:
     def grid(self) -> np.ndarray:
         return np.linspace(-1.0, 1.0, self.resolution)
 
-    def firing(self, mu_first: np.ndarray, mu_second: np.ndarray) -> np.ndarray:
-        """Rule strengths ``(R, n1, n2)`` from memberships ``(R, n1)``, ``(R, n2)``."""
-        if self.and_method == "product":
-            return mu_first[:, :, None] * mu_second[:, None, :]
-        return np.minimum(mu_first[:, :, None], mu_second[:, None, :])
+    def not_smooth(self) -> tuple[str, ...]:
+        """The choices that keep this system off the CasADi backend (empty if none).
+
+        The min of ``and`` and ``implication`` and the bisector and mean-of-maximum
+        defuzzifiers are not differentiable in the memberships; every set shape is
+        written with ``ops`` and runs (triangles and trapezoids are piecewise linear),
+        as does Mamdani's max aggregation.
+        """
+        out = []
+        if self.and_method != "product":
+            out.append(f"and: {self.and_method}")
+        if self.kind == "mamdani" and self.implication != "product":
+            out.append(f"implication: {self.implication}")
+        if self.kind == "mamdani" and self.defuzzification != "centroid":
+            out.append(f"defuzzification: {self.defuzzification}")
+        return tuple(out)
+
+    def prepare(self, rules: Any, centres: tuple[Any, Any, Any], spreads: tuple[Any, Any, Any],
+                singletons: Any = None, ops: Ops = NUMPY) -> Inference:
+        """Everything ``evaluate`` needs that does not change from step to step.
+
+        Parameters
+        ----------
+        rules
+            Consequent indices ``(n1, n2)`` or ``(R, n1, n2)``, -1 for no rule, or
+            the same grouped by ``RuleGroups.of``. Numbers on every backend.
+        centres
+            Centres of input 1, input 2 and output sets as rows ``(R|1, n)`` (None
+            for an explicit partition).
+        spreads
+            Plateau fraction or width factor of each partition: scalars or columns
+            ``(R|1, 1)``.
+        singletons
+            Sugeno output values ``(R|1, n_out)``.
+        ops
+            The backend; on CasADi the system must be smooth (``not_smooth``).
+
+        Raises
+        ------
+        ValueError
+            On CasADi, when some part of the system is not smooth.
+        """
+        if ops.name != "numpy" and self.not_smooth():
+            raise ValueError("fuzzy inference on CasADi needs smooth operators (and: product, "
+                             "implication: product, defuzzification: centroid); this system "
+                             f"has {', '.join(self.not_smooth())}")
+        groups = rules if isinstance(rules, RuleGroups) else RuleGroups.of(rules,
+                                                                            self.output.size)
+        peaks = (None, None)
+        if ops.name == "numpy":
+            peaks = (self.first.triangle_peaks(centres[0]), self.second.triangle_peaks(centres[1]))
+        triangle = output = None
+        if self.kind == "mamdani":
+            out_peaks = (self.output.triangle_peaks(centres[2])
+                         if self.defuzzification == "centroid" else None)
+            if out_peaks is not None:
+                triangle = _triangle_weights(out_peaks, self.implication)
+            else:
+                output = self._output_grid(centres[2], spreads[2], ops)
+        return Inference(self.first.row_parameters(centres[0], spreads[0]),
+                         self.second.row_parameters(centres[1], spreads[1]), peaks, groups,
+                         triangle, output, singletons if self.kind == "sugeno" else None)
+
+    def evaluate(self, x_first: Any, x_second: Any, inference: Inference,
+                 ops: Ops = NUMPY) -> Any:
+        """Crisp output in ``[-1, 1]`` for each row: ``(R,)``, or a scalar on CasADi.
+
+        ``x_first`` and ``x_second`` are the normalised inputs ``(R,)`` (scalars on
+        CasADi), clipped to ``[-1, 1]`` here. On NumPy, when both inputs are
+        triangle partitions, only the four rules that can fire are evaluated
+        (``_four_rules``): the same strengths as the full table, whose other cells
+        are 0.
+        """
+        x1 = ops.clip(x_first, -1.0, 1.0)
+        x2 = ops.clip(x_second, -1.0, 1.0)
+        rules = inference.rules
+        if inference.peaks[0] is not None and inference.peaks[1] is not None:
+            w, code = self._four_rules(x1, x2, rules, *inference.peaks)
+            consequent = np.minimum(code, self.output.size - 1)
+        else:
+            w = self.firing(self.first.memberships(ops.row([x1]), inference.first, ops),
+                            self.second.memberships(ops.row([x2]), inference.second, ops), ops)
+            w = ops.where(rules.fired, w, 0.0)
+            code, consequent = None, rules.consequent
+        if self.kind == "sugeno":
+            values = _gather(inference.singletons, consequent)
+            total = _total(w)
+            return ops.where(total > 0, _total(w * values) / ops.fmax(total, _TINY), 0.0)[:, 0]
+        strength = rules.strength(w, ops) if code is None else _strength_of_four(w, code,
+                                                                                 self.output.size)
+        if inference.triangle is not None:
+            return _triangle_centroid(strength, inference.triangle, self.implication, ops)
+        return self._defuzzify(self._aggregate(strength, inference.output, ops), ops)
 
     def infer(self, x_first: np.ndarray, x_second: np.ndarray, rules: np.ndarray,
               centres: tuple[np.ndarray, np.ndarray, np.ndarray],
               spreads: tuple, singletons: np.ndarray | None = None) -> np.ndarray:
-        """Crisp output in ``[-1, 1]`` for each row, ``(R,)``.
+        """``prepare`` then ``evaluate`` on NumPy, for one-off evaluations.
 
-        Parameters
-        ----------
-        x_first, x_second
-            Normalised inputs ``(R,)`` (clipped to ``[-1, 1]`` here).
-        rules
-            Consequent indices ``(n1, n2)`` or ``(R, n1, n2)``, -1 for no rule, or
-            the same grouped once by ``RuleGroups.of`` (faster when reused).
-        centres
-            Centres of input 1, input 2 and output sets, each ``(n,)`` or ``(R, n)``
-            (ignored, and may be None, for an explicit partition).
-        spreads
-            Plateau fraction or width factor of each of the three partitions.
-        singletons
-            Sugeno output values ``(n_out,)`` or ``(R, n_out)``.
+        Centres may be ``(n,)`` or ``(R, n)``, spreads and singletons per row or
+        shared; see ``prepare`` for the rest.
         """
-        x1 = np.clip(x_first, -1.0, 1.0)
-        x2 = np.clip(x_second, -1.0, 1.0)
-        if not isinstance(rules, RuleGroups):
-            rules = RuleGroups.of(rules, self.output.size)
-        peaks = (self.first.triangle_peaks(centres[0]), self.second.triangle_peaks(centres[1]))
-        if peaks[0] is not None and peaks[1] is not None:
-            w, consequent = self._four_rules(x1, x2, rules, *peaks)
-        else:
-            w = self.firing(self.first.memberships(x1, centres[0], spreads[0]),
-                            self.second.memberships(x2, centres[1], spreads[1]))
-            w = np.where(rules.fired, w.reshape(w.shape[0], -1), 0.0)
-            consequent = np.broadcast_to(rules.consequent, w.shape)
-        rows = w.shape[0]
-        if self.kind == "sugeno":
-            z = np.broadcast_to(singletons, (rows, self.output.size))
-            values = np.take_along_axis(z, consequent, axis=1)
-            total = w.sum(axis=1)
-            return np.where(total > 0, (w * values).sum(axis=1) / np.maximum(total, _TINY), 0.0)
-        if w.shape[1] == 4:  # max per output set over the four cells, column by column
-            strength = np.zeros((rows, self.output.size))
-            index = np.arange(rows)
-            for c in range(4):
-                cell = consequent[:, c]
-                strength[index, cell] = np.maximum(strength[index, cell], w[:, c])
-        else:
-            strength = rules.strength(w)  # (R, n_out)
-        if self.output.shape == "triangle" and self.defuzzification == "centroid":
-            peaks = (self.output.triangle_centres() if self.output.is_explicit
-                     else centres[2])
-            if peaks is not None:
-                return _triangle_centroid(strength, np.atleast_2d(peaks), self.implication)
-        grid = self.grid
-        mu_out = self._output_grid(centres[2], spreads[2], grid)  # (R|1, n_out, G)
-        if self.implication == "product":
-            cut = strength[:, :, None] * mu_out
-        else:
-            cut = np.minimum(strength[:, :, None], mu_out)
-        aggregate = cut.max(axis=1)  # (R, G)
-        return self._defuzzify(aggregate, grid)
+        centres = tuple(None if c is None else np.atleast_2d(c) for c in centres)
+        spreads = tuple(np.reshape(s, (-1, 1)) if np.ndim(s) else s for s in spreads)
+        singletons = None if singletons is None else np.atleast_2d(singletons)
+        inference = self.prepare(rules, centres, spreads, singletons)
+        return self.evaluate(np.atleast_1d(x_first), np.atleast_1d(x_second), inference)
+
+    def firing(self, mu_first: Any, mu_second: Any, ops: Ops = NUMPY) -> Any:
+        """Rule strengths ``(R, n1 n2)`` (cell ``i n2 + j``) from memberships ``(R, n1)``, ``(R, n2)``."""
+        spread_first, spread_second = _pairs(mu_first.shape[1], mu_second.shape[1])
+        left, right = mu_first @ spread_first, mu_second @ spread_second
+        return left * right if self.and_method == "product" else ops.fmin(left, right)
 
     def _four_rules(self, x1: np.ndarray, x2: np.ndarray, rules: RuleGroups,
                     peaks1: np.ndarray, peaks2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Strengths and consequents ``(R, 4)`` of the only rules that can fire.
+        """Strengths and consequent codes ``(R, 4)`` of the only rules that can fire (NumPy).
 
         In a triangle partition an input lies between two neighbouring peaks and
         belongs to those two sets only (memberships ``1 - t`` and ``t``), so at most
         the four rules of those sets fire: 4 cells instead of ``n1 n2``. Cells with
-        no rule get strength 0.
+        no rule get strength 0 and code ``n_out``.
         """
         k1, t1 = _between(x1, peaks1)
         k2, t2 = _between(x2, peaks2)
         n2 = peaks2.shape[-1]
-        cells = np.stack([k1 * n2 + k2, k1 * n2 + k2 + 1,
-                          (k1 + 1) * n2 + k2, (k1 + 1) * n2 + k2 + 1], axis=1)
-        mu1 = np.stack([1 - t1, 1 - t1, t1, t1], axis=1)
-        mu2 = np.stack([1 - t2, t2, 1 - t2, t2], axis=1)
-        w = mu1 * mu2 if self.and_method == "product" else np.minimum(mu1, mu2)
-        fired, consequent = _gather(rules.fired, cells), _gather(rules.consequent, cells)
-        return np.where(fired, w, 0.0), consequent
+        cells = (k1 * n2 + k2)[:, None] + np.array([0, 1, n2, n2 + 1])
+        mu1 = np.stack([1 - t1, t1], axis=1)[:, :, None]
+        mu2 = np.stack([1 - t2, t2], axis=1)[:, None, :]
+        w = (mu1 * mu2 if self.and_method == "product" else np.minimum(mu1, mu2)).reshape(-1, 4)
+        code = _gather(rules.code, cells)
+        return np.where(code < self.output.size, w, 0.0), code
 
-    def _output_grid(self, centres: np.ndarray, spread: np.ndarray | float,
-                     grid: np.ndarray) -> np.ndarray:
-        params = tuple(np.atleast_2d(p) for p in
-                       self.output.parameters(np.atleast_2d(centres), spread))
-        rows = params[0].shape[0]
-        flat = [np.repeat(p, grid.size, axis=0) for p in params]
-        mu = membership(self.output.shape, np.tile(grid, rows), tuple(flat),
-                        self.output.open_left, self.output.open_right)
-        return mu.reshape(rows, grid.size, -1).transpose(0, 2, 1)
+    def _output_grid(self, centres: Any, spread: Any, ops: Ops) -> tuple[Any, ...]:
+        """Each output set's membership on the grid, ``(R|1, G)`` per set."""
+        params = self.output.row_parameters(centres, spread)
+        grid = self.grid[None, :]
+        left, right = self.output.open_left, self.output.open_right
+        return tuple(membership(self.output.shape, grid, tuple(p[:, k:k + 1] for p in params),
+                                bool(left[k]), bool(right[k]), ops)
+                     for k in range(self.output.size))
 
-    def _defuzzify(self, aggregate: np.ndarray, grid: np.ndarray) -> np.ndarray:
-        total = aggregate.sum(axis=1)
-        fired = total > 0
+    def _aggregate(self, strength: Any, sets: tuple[Any, ...], ops: Ops) -> Any:
+        """``(R, G)``: the max over output sets of each set cut (or scaled) by its strength.
+
+        The set axis is folded one set at a time, so the same code runs on NumPy and
+        on CasADi's two-dimensional matrices.
+        """
+        out = None
+        for k, mu in enumerate(sets):
+            s = strength[:, k:k + 1]
+            cut = s * mu if self.implication == "product" else ops.fmin(s, mu)
+            out = cut if out is None else ops.fmax(out, cut)
+        return out
+
+    def _defuzzify(self, aggregate: Any, ops: Ops) -> Any:
+        """Crisp value of an aggregate ``(R, G)`` on the grid; 0 where it is all 0.
+
+        The centroid is that of the piecewise-linear interpolant: its area and
+        moment are linear in the samples (``_centroid_weights``).
+        """
+        grid = self.grid
         if self.defuzzification == "centroid":
-            y1, y2 = aggregate[:, :-1], aggregate[:, 1:]
-            h = np.diff(grid)
-            moment = (h / 6 * (grid[:-1] * (2 * y1 + y2) + grid[1:] * (y1 + 2 * y2))).sum(axis=1)
-            area = (h / 2 * (y1 + y2)).sum(axis=1)
-            value = moment / np.maximum(area, _TINY)
-        elif self.defuzzification == "bisector":
+            area_weights, moment_weights = _centroid_weights(self.resolution)
+            area, moment = aggregate @ area_weights, aggregate @ moment_weights
+            return ops.where(area > 0, moment / ops.fmax(area, _TINY), 0.0)[:, 0]
+        total = aggregate.sum(axis=1)
+        if self.defuzzification == "bisector":
             cumulative = np.cumsum(aggregate, axis=1)
-            index = np.argmax(cumulative >= 0.5 * total[:, None], axis=1)
-            value = grid[index]
+            value = grid[np.argmax(cumulative >= 0.5 * total[:, None], axis=1)]
         else:
             top = aggregate >= aggregate.max(axis=1, keepdims=True) - 1e-12
             value = (top * grid).sum(axis=1) / np.maximum(top.sum(axis=1), 1)
-        return np.where(fired, value, 0.0)
+        return np.where(total > 0, value, 0.0)
+
+
+@functools.lru_cache(maxsize=None)
+def _centroid_weights(resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(G, 1)`` weights of the samples in the area and the moment of the piecewise-linear
+    interpolant through them on ``linspace(-1, 1, G)`` (trapezoid and exact linear moment)."""
+    grid = np.linspace(-1.0, 1.0, resolution)
+    h = np.diff(grid)
+    area, moment = np.zeros(resolution), np.zeros(resolution)
+    area[:-1] += h / 2
+    area[1:] += h / 2
+    moment[:-1] += h / 6 * (2 * grid[:-1] + grid[1:])
+    moment[1:] += h / 6 * (grid[:-1] + 2 * grid[1:])
+    return area[:, None], moment[:, None]
 
 
 def _between(x: np.ndarray, peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index ``k`` of the left of the two peaks around ``x`` ``(R,)``, and the position
-    ``t`` in ``[0, 1]`` between peaks k and k+1 (clipped beyond the end peaks)."""
+    ``t`` in ``[0, 1]`` between peaks k and k+1 (clipped beyond the end peaks).
+
+    ``k`` is the number of interior peaks at or below x (0 to n - 2).
+    """
     n = peaks.shape[-1]
-    k = np.clip((peaks <= x[:, None]).sum(axis=1) - 1, 0, n - 2)[:, None]
-    left, right = _gather(peaks, k)[:, 0], _gather(peaks, k + 1)[:, 0]
-    return k[:, 0], np.clip((x - left) / (right - left), 0.0, 1.0)
+    if peaks.shape[0] == 1:
+        k = np.searchsorted(peaks[0, 1:-1], x, side="right")
+    else:  # a product with ones sums the comparisons faster than .sum(axis=1)
+        k = ((peaks[:, 1:-1] <= x[:, None]).astype(float) @ np.ones(n - 2)).astype(np.intp)
+    left = _gather(peaks, k[:, None])[:, 0]
+    right = _gather(peaks, k[:, None] + 1)[:, 0]
+    return k, np.clip((x - left) / (right - left), 0.0, 1.0)
 
 
-def _gather(table: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``table[r, index[r, c]]`` for a table of one row shared by all, or one per row."""
+def _strength_of_four(w: np.ndarray, code: np.ndarray, n_out: int) -> np.ndarray:
+    """``(R, n_out)``: each output set's largest strength among four cells ``(R, 4)``.
+
+    Cells coded ``n_out`` (no rule) go to a column that is dropped.
+    """
+    rows = w.shape[0]
+    flat = code + (np.arange(rows) * (n_out + 1))[:, None]
+    strength = np.zeros(rows * (n_out + 1))
+    for c in range(4):  # max per output set over the four cells, column by column
+        cell = flat[:, c]
+        strength[cell] = np.maximum(strength[cell], w[:, c])
+    return strength.reshape(rows, n_out + 1)[:, :n_out]
+
+
+def _gather(table: Any, index: np.ndarray) -> Any:
+    """``table[r, index[r, c]]`` for a table ``(R|1, n)`` and indices ``(R|1, c)``.
+
+    With one index row shared by all rows this is a column selection, which CasADi
+    rows support too.
+    """
+    if index.shape[0] == 1:
+        return table[:, index[0]]
     if table.shape[0] == 1:
         return table[0][index]
-    return np.take_along_axis(table, index, axis=1)
+    rows, width = table.shape
+    return table.ravel()[index + (np.arange(rows) * width)[:, None]]
 
 
-def _triangle_centroid(strength: np.ndarray, centres: np.ndarray, implication: str
-                       ) -> np.ndarray:
+def _triangle_weights(peaks: Any, implication: str) -> tuple[Any, ...]:
+    """What the exact centroid of a triangle output partition takes from its peaks ``(R|1, n)``.
+
+    With strengths ``s`` and the gap ``d_k`` between peaks ``c_k`` and ``c_{k+1}``,
+    the aggregate's area and moment (see ``_triangle_centroid``) are polynomials in
+    each set's own strength, whose coefficients depend only on the peaks, less an
+    overlap term per gap. Returns the coefficients of ``s``, ``s^2`` (and ``s^3``)
+    for the area and the moment, ``(R|1, n)`` each, and the overlap's weights per
+    gap ``(R|1, n - 1)``. Any backend.
+    """
+    n = peaks.shape[1]
+    start = peaks[:, :-1]
+    gap = peaks[:, 1:] - start
+    as_left, as_right = np.eye(n - 1, n), np.eye(n - 1, n, k=1)  # set j left of gap j, right of j-1
+    both = gap @ as_left + gap @ as_right
+    moment_both = (gap * start) @ as_left + (gap * start) @ as_right
+    square_left, square_right = (gap * gap) @ as_left, (gap * gap) @ as_right
+    first, last = np.eye(1, n), np.eye(1, n, n - 1)
+    shoulder = (peaks + 1.0) * first + (1.0 - peaks) * last  # run to the universe ends
+    shoulder_moment = shoulder * (0.5 * (peaks - 1.0) * first + 0.5 * (peaks + 1.0) * last)
+    if implication == "product":
+        area = (0.5 * both + shoulder,)
+        moment = (0.5 * moment_both + square_left / 6 + square_right / 3 + shoulder_moment,)
+        return area, moment, (gap, gap * start, gap * gap)
+    area = (both + shoulder, -0.5 * both)
+    moment = (moment_both + 0.5 * (square_left + square_right) + shoulder_moment,
+              -0.5 * (moment_both + square_left), (square_left - square_right) / 6)
+    return area, moment, (gap, gap * start + 0.5 * (gap * gap))
+
+
+def _triangle_centroid(strength: Any, weights: tuple[Any, ...], implication: str,
+                       ops: Ops = NUMPY) -> Any:
     """Exact centroid of the max-aggregate of cut (or scaled) triangle partition sets.
 
-    Only neighbouring sets overlap, so on the gap between centres ``c_k`` and
-    ``c_{k+1}`` (position ``t`` in ``[0, 1]``) the aggregate is ``max(f, g)`` with
-    ``f = cut(a, 1 - t)``, ``g = cut(b, t)`` and ``a``, ``b`` the two sets'
-    strengths; since ``max(f, g) = f + g - min(f, g)``, its area and moment are
-    sums of closed-form integrals. Left of ``c_0`` and right of ``c_{n-1}`` the
-    shoulders hold their strength up to the universe ends.
+    ``strength`` is ``(R, n)`` and ``weights`` come from ``_triangle_weights``; any
+    backend. Only neighbouring sets overlap, so on the gap between peaks ``c_k``
+    and ``c_{k+1}`` (position ``t`` in ``[0, 1]``) the aggregate is ``max(f, g)``
+    with ``f = cut(a, 1 - t)``, ``g = cut(b, t)`` and ``a``, ``b`` the two sets'
+    strengths; since ``max(f, g) = f + g - min(f, g)``, its area and moment are the
+    closed-form integrals of ``f`` and ``g`` (each a polynomial in one strength)
+    less those of ``min(f, g)`` (the overlap). Left of ``c_0`` and right of
+    ``c_{n-1}`` the shoulders hold their strength up to the universe ends.
     """
+    (area_coefficients, moment_coefficients, overlap) = weights
     a, b = strength[:, :-1], strength[:, 1:]
     if implication == "product":
-        cross = a / np.maximum(a + b, _TINY)  # where a (1 - t) = b t
+        cross = a / ops.fmax(a + b, _TINY)  # where a (1 - t) = b t
         c2 = cross * cross
         c3 = c2 * cross
-        area_t = 0.5 * (a + b) - 0.5 * (b * c2 + a * (1 - cross) * (1 - cross))
-        moment_t = a / 6 + b / 3 - (b * c3 / 3 + a * (1 / 6 - c2 / 2 + c3 / 3))
+        shared = 0.5 * (b * c2 + a * (1 - cross) * (1 - cross))  # area of min(f, g) over t
+        shared_moment = b * c3 / 3 + a * (1 / 6 - c2 / 2 + c3 / 3)  # its moment in t
+        gap, gap_start, gap_square = overlap
+        area = _total(strength * area_coefficients[0]) - _total(gap * shared)
+        moment = (_total(strength * moment_coefficients[0])
+                  - _total(gap_start * shared + gap_square * shared_moment))
     else:
-        m = np.minimum(np.minimum(a, b), 0.5)  # min(f, g) = min(m, t, 1 - t)
-        q = m - m * m  # its area (and twice its moment: it is symmetric about 1/2)
-        s = 1 - a
-        s3, b3 = s * s * s, b * b * b
-        area_t = a + b - 0.5 * (a * a + b * b) - q
-        moment_t = (1 - s3 - b3) / 6 + 0.5 * (b - q)
-    gap = np.diff(centres, axis=-1)
-    area = (gap * area_t).sum(axis=1)
-    moment = (gap * (centres[:, :-1] * area_t + gap * moment_t)).sum(axis=1)
-    first, last = centres[:, 0], centres[:, -1]
-    left, right = strength[:, 0] * (first + 1.0), strength[:, -1] * (1.0 - last)
-    area = area + left + right
-    moment = moment + left * 0.5 * (first - 1.0) + right * 0.5 * (last + 1.0)
-    return np.where(area > _TINY, moment / np.maximum(area, _TINY), 0.0)
+        m = ops.fmin(ops.fmin(a, b), 0.5)  # min(f, g) = min(m, t, 1 - t)
+        shared = m - m * m  # its area (and twice its moment: it is symmetric about 1/2)
+        linear, square = area_coefficients
+        area = _total(strength * (linear + strength * square)) - _total(overlap[0] * shared)
+        linear, square, cube = moment_coefficients
+        moment = (_total(strength * (linear + strength * (square + strength * cube)))
+                  - _total(overlap[1] * shared))
+    return ops.where(area > _TINY, moment / ops.fmax(area, _TINY), 0.0)[:, 0]

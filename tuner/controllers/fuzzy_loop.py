@@ -1,4 +1,4 @@
-"""Fuzzy-logic loops: PD-like, PD+I and PI-like (incremental), on the NumPy backend.
+"""Fuzzy-logic loops: PD-like, PD+I and PI-like (incremental), on either backend.
 
 With ``e = r - y`` and its rate ``de = (e_k - e_{k-1}) / dt`` (``e_{-1} = e_0``), the
 fuzzy system sees ``ge * e`` and ``gde * de`` (clipped to ``[-1, 1]``) and returns
@@ -14,6 +14,10 @@ Parameters are named ``<loop>.ge``, ``.gde``, ``.gu``, ``.gi`` (scaling gains);
 tuned variable ``e``, ``de``, ``out``); ``<loop>.<var>.spread`` (Gaussian width
 factor or trapezoid plateau); ``<loop>.rule.<i>.<j>`` (consequent set index of the
 rule for set i of e and set j of de); ``<loop>.z.<label>`` (Sugeno singletons).
+
+On CasADi (``prepare(params, casadi_ops())``) every parameter may be a symbol
+except the rule consequents, which are set indices and must be numbers; the fuzzy
+system must be smooth (``FuzzySystem.not_smooth``).
 """
 
 from __future__ import annotations
@@ -23,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from tuner.controllers.fuzzy import FuzzySystem, RuleGroups
-from tuner.ops import Ops
+from tuner.controllers.fuzzy import FuzzySystem
+from tuner.ops import NUMPY, Ops
 
 __all__ = ["FuzzyLoop", "FuzzyStructure", "centres_from_gaps", "MODES", "VARIABLES"]
 
@@ -32,20 +36,33 @@ MODES = ("pd", "pd+i", "pi")
 VARIABLES = ("e", "de", "out")
 
 
-def centres_from_gaps(gaps: np.ndarray, symmetric: bool) -> np.ndarray:
-    """Ordered centres on ``[-1, 1]`` from positive gaps ``(..., m)``.
+def _number(params: dict[str, Any], name: str) -> Any:
+    """``params[name]`` as a number or array; a CasADi symbol is refused (a set index)."""
+    value = params[name]
+    if hasattr(value, "is_constant"):  # a CasADi expression
+        if not value.is_constant():
+            raise ValueError(f"{name}: a rule consequent is an integer set index, which has no "
+                             f"gradient; give it a number, not a symbol")
+        return float(value)
+    return value
+
+
+def centres_from_gaps(gaps: Any, symmetric: bool) -> Any:
+    """Ordered centres on ``[-1, 1]`` from positive gaps ``(m,)``, ``(R, m)`` or a CasADi row.
 
     Not symmetric: ``m = n - 1`` gaps, ``c_0 = -1``, ``c_k = -1 + 2 sum_{j<=k} g_j / sum g``.
     Symmetric (n odd): ``m = (n - 1) / 2`` gaps give the positive half
     ``h_k = sum_{j<=k} g_j / sum g``; the centres are ``-h_m .. -h_1, 0, h_1 .. h_m``.
+    Both are linear in the running fractions, so they are products with constant
+    matrices (any backend).
     """
-    gaps = np.asarray(gaps, dtype=float)
-    fraction = np.cumsum(gaps, axis=-1) / np.sum(gaps, axis=-1, keepdims=True)
+    m = gaps.shape[-1]
+    running = np.triu(np.ones((m, m)))  # gaps @ running: the cumulative sums
+    fraction = (gaps @ running) / (gaps @ np.ones((m, 1)))
     if symmetric:
-        zero = np.zeros(fraction.shape[:-1] + (1,))
-        return np.concatenate([-fraction[..., ::-1], zero, fraction], axis=-1)
-    start = np.full(fraction.shape[:-1] + (1,), -1.0)
-    return np.concatenate([start, 2.0 * fraction - 1.0], axis=-1)
+        mirror = np.hstack([-np.eye(m)[:, ::-1], np.zeros((m, 1)), np.eye(m)])
+        return fraction @ mirror
+    return -1.0 + fraction @ np.hstack([np.zeros((m, 1)), 2.0 * np.eye(m)])
 
 
 @dataclass(frozen=True)
@@ -139,27 +156,40 @@ class FuzzyLoop:
         e = r - y
         return [e] if self.mode == "pd" else [0.0 * e, e]
 
-    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
         """Derived values computed once per simulation: centres, rule table, singletons.
 
-        Returns entries ``<loop>#centres.<var>``, ``<loop>#table`` (consequent
-        indices), ``<loop>#rules`` (the table grouped for inference) and
-        ``<loop>#singletons`` to be merged into the parameters given to ``output``.
+        ``params`` holds this loop's parameters: numbers or ``(R,)`` arrays on NumPy,
+        numbers or scalar expressions on CasADi. Returns entries
+        ``<loop>#centres.<var>`` (rows ``(R|1, n)``, or None for an explicit
+        partition), ``<loop>#table`` (consequent indices), ``<loop>#spreads``,
+        ``<loop>#singletons`` (Sugeno) and ``<loop>#inference`` (what
+        ``FuzzySystem.evaluate`` needs), to be merged into the parameters given to
+        ``output``.
+
+        Raises
+        ------
+        ValueError
+            On CasADi, when a rule consequent is symbolic or the system is not smooth.
         """
         n = self.name
-        rows = max(np.size(v) for v in params.values())
+        rows = max(np.size(v) for v in params.values()) if ops.name == "numpy" else 1
         out: dict[str, Any] = {}
+        centres = []
         for var in VARIABLES:
             fixed = self.structure.centres[var]  # None for an explicit (imported) partition
             if var in self.structure.gap_counts:
-                gaps = np.column_stack([np.broadcast_to(params[f"{n}.{var}.gap{k + 1}"], rows)
-                                        for k in range(self.structure.gap_counts[var])])
+                gaps = ops.row([params[f"{n}.{var}.gap{k + 1}"]
+                                for k in range(self.structure.gap_counts[var])])
                 fixed = centres_from_gaps(gaps, self.structure.symmetric[var])
+            elif fixed is not None:
+                fixed = np.atleast_2d(fixed)
             out[f"{n}#centres.{var}"] = fixed
+            centres.append(fixed)
         table = self.structure.rules
         if self.structure.tuned_rules:
             cells = np.array(self.structure.tuned_rules)
-            values = np.column_stack([np.broadcast_to(params[f"{n}.rule.{i}.{j}"], rows)
+            values = np.column_stack([np.broadcast_to(_number(params, f"{n}.rule.{i}.{j}"), rows)
                                       for i, j in self.structure.tuned_rules])
             table = np.broadcast_to(self.structure.rules, (rows,) + self.structure.rules.shape).copy()
             top = self.system.output.size - 1
@@ -169,53 +199,52 @@ class FuzzyLoop:
                 n1, n2 = self.structure.rules.shape
                 table[:, n1 - 1 - cells[:, 0], n2 - 1 - cells[:, 1]] = np.where(
                     chosen >= 0, top - chosen, -1)
-        out[f"{n}#table"] = table
-        out[f"{n}#rules"] = RuleGroups.of(table, self.system.output.size)
+        spreads = tuple(ops.row([params[f"{n}.{var}.spread"]]) if f"{n}.{var}.spread" in params
+                        else 0.0 for var in VARIABLES)
+        singletons = None
         if self.system.kind == "sugeno":
-            out[f"{n}#singletons"] = np.column_stack(
-                [np.broadcast_to(params[f"{n}.z.{label}"], rows)
-                 for label in self.system.output.labels])
+            singletons = ops.row([params[f"{n}.z.{label}"] for label in self.system.output.labels])
+        out[f"{n}#table"] = table
+        out[f"{n}#spreads"] = spreads
+        out[f"{n}#singletons"] = singletons
+        out[f"{n}#inference"] = self.system.prepare(table, tuple(centres), spreads, singletons, ops)
         return out
 
-    def scale(self, params: dict[str, Any], e: Any, de: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The fuzzy system's inputs ``ge e`` and ``gde de`` (not clipped), ``(R,)`` each."""
-        shape = np.shape(e)
-        return (np.atleast_1d(np.broadcast_to(params[f"{self.name}.ge"] * e, shape)),
-                np.atleast_1d(np.broadcast_to(params[f"{self.name}.gde"] * de, shape)))
+    def scale(self, params: dict[str, Any], e: Any, de: Any) -> tuple[Any, Any]:
+        """The fuzzy system's inputs ``ge e`` and ``gde de`` (not clipped)."""
+        return params[f"{self.name}.ge"] * e, params[f"{self.name}.gde"] * de
 
     def scaled_inputs(self, params: dict[str, Any], state: list[Any], y: Any, r: Any
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      ) -> tuple[Any, Any]:
         """``scale`` of this sample's error and error rate ``(e_k - e_{k-1}) / dt``."""
         e = r - y
         return self.scale(params, e, (e - state[-1]) / self.dt)
 
-    def evaluate(self, params: dict[str, Any], e: np.ndarray, de: np.ndarray) -> np.ndarray:
+    def evaluate(self, params: dict[str, Any], e: Any, de: Any, ops: Ops = NUMPY) -> Any:
         """The fuzzy system's crisp output ``f`` in ``[-1, 1]`` for errors and rates ``(R,)``.
 
         ``params`` must hold the entries of ``prepare``.
         """
-        return self.system.infer(*self.scale(params, e, de), *self.inference_arguments(params))
+        return self.system.evaluate(*self.scale(params, e, de), params[f"{self.name}#inference"],
+                                    ops)
 
     def inference_arguments(self, params: dict[str, Any]) -> tuple[Any, tuple, tuple, Any]:
-        """Rules, centres, spreads and singletons for ``FuzzySystem.infer``, from ``prepare``."""
+        """Table, centres, spreads and singletons for ``FuzzySystem.prepare``, from ``prepare``."""
         n = self.name
         centres = tuple(params[f"{n}#centres.{var}"] for var in VARIABLES)
-        spreads = tuple(params.get(f"{n}.{var}.spread", 0.0) for var in VARIABLES)
-        return params[f"{n}#rules"], centres, spreads, params.get(f"{n}#singletons")
+        return params[f"{n}#table"], centres, params[f"{n}#spreads"], params[f"{n}#singletons"]
 
     def output(self, params: dict[str, Any], state: list[Any], y: Any, r: Any,
-               ops: Ops, f: np.ndarray | None = None) -> tuple[Any, Any, list[Any]]:
+               ops: Ops, f: Any = None) -> tuple[Any, Any, list[Any]]:
         """The loop's output, its unclamped value, and the partial next state.
 
         ``f`` is the fuzzy system's output when the caller has already evaluated it
         (several loops with one system, in one batch); else it is evaluated here.
         """
-        if ops.name != "numpy":
-            raise NotImplementedError("fuzzy loops run on the NumPy backend only")
         n = self.name
         if f is None:
             x1, x2 = self.scaled_inputs(params, state, y, r)
-            f = self.system.infer(x1, x2, *self.inference_arguments(params))
+            f = self.system.evaluate(x1, x2, params[f"{n}#inference"], ops)
         e = r - y
         push = params[f"{n}.gu"] * f
         if self.mode == "pd":

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from tuner.controllers.fuzzy import RuleGroups
+from tuner.controllers.fuzzy import Inference
 from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
-from tuner.ops import Ops
+from tuner.ops import NUMPY, Ops
 
 __all__ = ["LoopController", "mixing_name"]
 
@@ -27,24 +27,23 @@ def mixing_name(actuator: str, loop: str) -> str:
     return f"mix.{actuator}.{loop}"
 
 
-def _stack_bank(loops: list[FuzzyLoop], params: dict[str, Any], rows: int) -> tuple:
-    """One set of inference arguments for several loops: their rows one after another."""
-    def stack(values: list[Any], width: int | None) -> np.ndarray:
-        shape = (rows,) if width is None else (rows, width)
-        return np.concatenate([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in values])
+def _stack_bank(loops: list[FuzzyLoop], params: dict[str, Any], rows: int) -> Inference:
+    """One inference for several loops with one fuzzy system: their rows one after another."""
+    def stack(values: list[Any], width: int) -> np.ndarray:
+        return np.concatenate([np.broadcast_to(np.asarray(v, dtype=float), (rows, width))
+                               for v in values])
 
     arguments = [loop.inference_arguments(params) for loop in loops]
     system = loops[0].system
-    tables = [np.broadcast_to(params[f"{loop.name}#table"], (rows,) + loop.structure.rules.shape)
-              for loop in loops]
-    rules = RuleGroups.of(np.concatenate(tables), system.output.size)
+    tables = np.concatenate([np.broadcast_to(table, (rows,) + loop.structure.rules.shape)
+                             for loop, (table, *_) in zip(loops, arguments)])
     sizes = (system.first.size, system.second.size, system.output.size)
     centres = tuple(None if arguments[0][1][v] is None else
                     stack([a[1][v] for a in arguments], sizes[v]) for v in range(3))
-    spreads = tuple(stack([a[2][v] for a in arguments], None) for v in range(3))
+    spreads = tuple(stack([a[2][v] for a in arguments], 1) for v in range(3))
     singletons = None if arguments[0][3] is None else stack([a[3] for a in arguments],
                                                              sizes[2])
-    return rules, centres, spreads, singletons
+    return system.prepare(tables, centres, spreads, singletons)
 
 
 def _direction(value: Any, low: float, high: float, ops: Ops) -> Any:
@@ -86,25 +85,29 @@ class LoopController:
 
     @property
     def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
-        """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch)."""
+        """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch on
+        NumPy; on CasADi each loop is evaluated on its own)."""
         banks: dict[Any, list[int]] = {}
         for j, loop in enumerate(self.loops):
             if isinstance(loop, FuzzyLoop):
                 banks.setdefault(loop.system, []).append(j)
         return tuple(tuple(b) for b in banks.values() if len(b) > 1)
 
-    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
         """The parameters plus what the loops derive from them once per simulation.
 
-        Loops of one fuzzy bank also get their inference arguments stacked, one
-        block of rows per loop, under ``#bank<b>``.
+        ``params`` maps every name in ``parameter_names`` to a number or a ``(K,)``
+        array on NumPy, or to a number or a scalar expression (``casadi.SX``) on
+        CasADi. On NumPy the loops of one fuzzy bank also get one inference for their
+        stacked rows, one block of rows per loop, under ``#bank<b>``.
         """
         out = dict(params)
         for loop in self.loops:
-            out.update(loop.prepare(params))
-        rows = max(np.size(v) for v in params.values())
-        for b, bank in enumerate(self.fuzzy_banks):
-            out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)
+            out.update(loop.prepare(params, ops))
+        if ops.name == "numpy":
+            rows = max(np.size(v) for v in params.values())
+            for b, bank in enumerate(self.fuzzy_banks):
+                out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)
         return out
 
     def initial_state(self, y: Any, r: Any, ops: Ops) -> Any:
@@ -131,11 +134,11 @@ class LoopController:
         starts = np.cumsum([0] + [loop.state_size for loop in self.loops])
         states = [flat[a:b] for a, b in zip(starts[:-1], starts[1:])]
         fuzzy = {}
-        for b, bank in enumerate(self.fuzzy_banks):
+        for b, bank in enumerate(self.fuzzy_banks if ops.name == "numpy" else ()):
             inputs = [self.loops[j].scaled_inputs(params, states[j], ys[j], rs[j]) for j in bank]
-            f = self.loops[bank[0]].system.infer(
+            f = self.loops[bank[0]].system.evaluate(
                 np.concatenate([x1 for x1, _ in inputs]),
-                np.concatenate([x2 for _, x2 in inputs]), *params[f"#bank{b}"])
+                np.concatenate([x2 for _, x2 in inputs]), params[f"#bank{b}"])
             fuzzy.update(zip(bank, np.split(f, len(bank))))
         outputs, raws, partials = [], [], []
         for j, (loop, yj, rj) in enumerate(zip(self.loops, ys, rs)):

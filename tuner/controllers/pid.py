@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from tuner.ops import Ops
+from tuner.ops import NUMPY, Ops
 
 __all__ = ["PIDLoop"]
 
@@ -55,7 +55,7 @@ class PIDLoop:
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(f"{self.name}.{g}" for g in ("kp", "ki", "kd"))
 
-    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
         """Nothing to derive: a PID uses its gains as they are."""
         return {}
 
