@@ -94,7 +94,7 @@ def partition_parameters(shape: str, centres: Any, spread: Any) -> tuple[Any, ..
     ``centres``. The gaps to the neighbours are linear in the centres (the end sets
     take their one neighbour's gap on both sides).
     """
-    left_gap, right_gap = (centres @ m for m in _gap_maps(np.shape(centres)[-1]))
+    left_gap, right_gap = (centres @ m for m in _gap_maps(centres.shape[-1]))
     a, c = centres - left_gap, centres + right_gap
     if shape == "triangle":
         return a, centres, c
