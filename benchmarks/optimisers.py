@@ -43,9 +43,10 @@ def run(problem, method: str, budget: int, options: dict) -> tuple[int, float, f
 def gradient_blocker(problem) -> str | None:
     """Why the gradient methods cannot run on this problem (None if they can)."""
     try:
-        Polisher(problem, Smoothing())
-    except (NotImplementedError, TypeError, SpecError) as exc:
-        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:80]}"
+        held = {p.name: problem.values[p.name] for p in problem.space.parameters if p.integer}
+        Polisher(problem, Smoothing(), held)
+    except SpecError as exc:
+        return str(exc)
     return None
 
 
