@@ -31,14 +31,18 @@ def tuned_point(problem) -> np.ndarray:
     return problem.space.encode({name: gains[name] for name in problem.space.names})
 
 
-def test_gradients_match_central_finite_differences() -> None:
+FLC = ROOT / "configs" / "balancing_robot_flc_smooth.yaml"
+
+
+@pytest.mark.parametrize("config", ["pid", pytest.param("flc", marks=pytest.mark.slow)])
+def test_gradients_match_central_finite_differences(config: str) -> None:
     import casadi as ca
 
-    problem = pid_problem()
+    problem = pid_problem() if config == "pid" else build(spec_module.load(FLC))
     smooth = smooth_problem(problem, Smoothing())
     outputs = ca.vertcat(smooth.cost, smooth.constraints)
     f = ca.Function("f", [smooth.z], [outputs, ca.jacobian(outputs, smooth.z)])
-    z0 = tuned_point(problem)
+    z0 = tuned_point(problem) if config == "pid" else problem.space.start()
     # the tilt step saturates the motors: the gradient is exact on each side of the clip
     assert problem.simulate(problem.candidate_values(z0[None])).u.max() == 20
     value, jac = (np.array(v) for v in f(z0))

@@ -99,7 +99,7 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
     Raises
     ------
     SpecError
-        If a loop cannot run on CasADi or a cost term's metric has no smooth form.
+        If a fuzzy loop is not smooth or a cost term's metric has no smooth form.
     """
     ops = casadi_ops()
     space = problem.space
@@ -110,9 +110,11 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
     values.update({space.parameters[i].name: space.parameters[i].decode_smooth(z[k], ops)
                    for k, i in enumerate(free)})
     for index, loop in enumerate(problem.controller.loops):
-        if isinstance(loop, FuzzyLoop):
-            raise SpecError(f"controller.loops[{index}]", f"fuzzy loop {loop.name!r} does not "
-                            "run on the CasADi backend, which the gradient optimisers need")
+        rough = loop.system.not_smooth() if isinstance(loop, FuzzyLoop) else ()
+        if rough:
+            raise SpecError(f"controller.loops[{index}]", f"fuzzy loop {loop.name!r} is not "
+                            f"smooth ({', '.join(rough)}); the gradient optimisers need "
+                            "and: product, implication: product and centroid defuzzification")
     for index, term in enumerate(problem.spec.cost):
         if term.metric not in SMOOTH_VALUES:
             raise SpecError(f"objective.cost[{index}].metric",
