@@ -116,6 +116,26 @@ def test_ipopt_rejects_integer_parameters() -> None:
     assert "integer" in str(info.value)
 
 
+@pytest.mark.parametrize("optimiser", ["ipopt", "hybrid"])
+def test_non_smooth_fuzzy_loops_are_a_one_line_error(optimiser: str, tmp_path: Path,
+                                                     capsys) -> None:
+    cfg = ROOT / "configs" / "balancing_robot_flc.yaml"  # and: min, implication: min
+    status = main(["tune", str(cfg), "--optimiser", optimiser, "--skip-check", "--quiet",
+                   "--out", str(tmp_path / "run")])
+    assert status == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: controller.loops[0]: fuzzy loop")
+
+
+@pytest.mark.slow
+def test_ipopt_tunes_smooth_flc_gains_and_sets() -> None:
+    problem = build(spec_module.load(FLC))
+    start = problem.space.start()
+    result = get_optimiser("ipopt")(problem.loss, problem.space.dim, 1500,
+                                    np.random.default_rng(0), x0=start, problem=problem)
+    assert result.fun < problem.loss(start[None])[0] < 1e7  # feasible start, lower loss
+
+
 def test_hybrid_answer_is_ranked_by_the_exact_loss() -> None:
     problem = pid_problem(duration=4.0)
     rows: list[np.ndarray] = []

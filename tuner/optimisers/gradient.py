@@ -51,7 +51,7 @@ from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeRes
 from tuner.problem import Problem
 from tuner.rollout import closed_loop
 
-__all__ = ["SmoothProblem", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
+__all__ = ["SmoothProblem", "check_smooth", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
            "REVERSE_SWEEP"]
 
 #: Simulations a forward / a reverse derivative sweep through the rollout is charged
@@ -89,26 +89,14 @@ class SmoothProblem:
                            ["cost", "g"])
 
 
-def smooth_problem(problem: Problem, smoothing: Smoothing,
-                   held: dict[str, float] | None = None) -> SmoothProblem:
-    """Build the smooth cost and constraints of ``problem`` over its unit cube.
-
-    Integer parameters (rule consequents) are not variables: ``held`` gives
-    their values, which enter the closed loop as numbers.
+def check_smooth(problem: Problem) -> None:
+    """Refuse a problem the gradient optimisers cannot differentiate.
 
     Raises
     ------
     SpecError
         If a fuzzy loop is not smooth or a cost term's metric has no smooth form.
     """
-    ops = casadi_ops()
-    space = problem.space
-    free = np.array([i for i, p in enumerate(space.parameters) if not p.integer], dtype=int)
-    z = ca.MX.sym("z", free.size)
-    values: dict[str, Any] = {p.name: (held or {})[p.name] for p in space.parameters
-                              if p.integer}
-    values.update({space.parameters[i].name: space.parameters[i].decode_smooth(z[k], ops)
-                   for k, i in enumerate(free)})
     for index, loop in enumerate(problem.controller.loops):
         rough = loop.system.not_smooth() if isinstance(loop, FuzzyLoop) else ()
         if rough:
@@ -121,49 +109,69 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
                             f"{term.metric} has no smooth form for a gradient optimiser; "
                             f"use one of {', '.join(SMOOTH_VALUES)}")
 
+
+def smooth_problem(problem: Problem, smoothing: Smoothing,
+                   held: dict[str, float] | None = None) -> SmoothProblem:
+    """Build the smooth cost and constraints of ``problem`` over its unit cube.
+
+    Integer parameters (rule consequents) are not variables: ``held`` gives
+    their values, which enter the closed loop as numbers.
+
+    Raises
+    ------
+    SpecError
+        As `check_smooth`.
+    """
+    check_smooth(problem)
+    ops = casadi_ops()
+    space = problem.space
+    free = np.array([i for i, p in enumerate(space.parameters) if not p.integer], dtype=int)
+    z = ca.MX.sym("z", free.size)
+    values: dict[str, Any] = {**problem.values, **{p.name: (held or {})[p.name]
+                                                   for p in space.parameters if p.integer}}
+    values.update({space.parameters[i].name: space.parameters[i].decode_smooth(z[k], ops)
+                   for k, i in enumerate(free)})
     channels, _ = problem._channels(1)
-    margin = problem.spec.margin
-    dt = problem.controller.dt
-    t = problem.schedule.t
     cost, constraints, labels = 0.0, [], []
-    smoothing_args = {"smoothing": smoothing}
     for index, sc in enumerate(problem.spec.scenarios):
         loop = closed_loop(problem, problem.scenario_plant(index))
-        p = ca.vertcat(*[values[name] if name in values else problem.values[name]
-                         for name in loop.names])
-        Z, U, V = loop.scenario(problem, index)(p)
-
-        def signal(ch: Any) -> tuple[np.ndarray, dict[str, Any]]:
-            window = ch.window
-            tau = t[window] - t[window.start]
-            if ch.kind == "input":
-                return tau, {"u": U[ch.column, window], "v": V[ch.column, window],
-                             "limits": ch.limits, "dt_hold": dt}
-            r = np.zeros(tau.size) if ch.reference is None else \
-                problem.schedule.references[window, index, ch.reference]
-            return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale}
-
+        trace = loop.scenario(problem, index)(ca.vertcat(*[values[n] for n in loop.names]))
         for term in problem.spec.cost:
-            if term.scenario not in (None, sc.name):
-                continue
-            ch = channels[(sc.name, term.signal)]
-            tau, args = signal(ch)
-            value = input_value if ch.kind == "input" else response_value
-            cost = cost + term.weight * value(term.metric, tau, **args, **smoothing_args)
+            if term.scenario in (None, sc.name):
+                ch = channels[(sc.name, term.signal)]
+                tau, args = _signal(problem, ch, index, trace)
+                value = input_value if ch.kind == "input" else response_value
+                cost = cost + term.weight * value(term.metric, tau, **args, smoothing=smoothing)
         for c in problem.constraints:
             if c.scenario != sc.name:
                 continue
             ch = channels[(sc.name, c.signal)]
-            tau, args = signal(ch)
-            bound = c.bound - margin * abs(c.bound)
+            tau, args = _signal(problem, ch, index, trace)
+            bound = c.bound - problem.spec.margin * abs(c.bound)  # as the search's loss
             if ch.kind == "input":
-                g = input_constraint(c.metric, bound, tau, **args, **smoothing_args)
+                g = input_constraint(c.metric, bound, tau, **args, smoothing=smoothing)
             else:
                 g = response_constraint(c.metric, bound, tau, **args, band=ch.band,
-                                        **smoothing_args)
+                                        smoothing=smoothing)
             constraints.append(g)
             labels.append(f"{c.scenario}.{c.signal}.{c.metric}")
     return SmoothProblem(z, free, ca.MX(cost), ca.vertcat(*constraints), tuple(labels))
+
+
+def _signal(problem: Problem, ch: Any, index: int,
+            trace: tuple[Any, Any, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+    """A channel's window of scenario ``index``'s rollout ``(Z, U, V)``: times from the
+    window's start (s) and the keyword arguments of ``objectives.smooth``."""
+    Z, U, V = trace
+    window = ch.window
+    t = problem.schedule.t
+    tau = t[window] - t[window.start]
+    if ch.kind == "input":
+        return tau, {"u": U[ch.column, window], "v": V[ch.column, window],
+                     "limits": ch.limits, "dt_hold": problem.controller.dt}
+    r = np.zeros(tau.size) if ch.reference is None else \
+        problem.schedule.references[window, index, ch.reference]
+    return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale}
 
 
 class Polisher:

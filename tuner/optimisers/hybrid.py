@@ -17,7 +17,7 @@ from objectives.smooth import Smoothing
 from tuner.optimisers import cmaes
 from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeResult,
                                    StopRun)
-from tuner.optimisers.gradient import Polisher
+from tuner.optimisers.gradient import Polisher, check_smooth
 from tuner.problem import Problem
 
 __all__ = ["minimize"]
@@ -52,6 +52,7 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         raise ValueError(f"global_share must be in (0, 1), got {global_share}")
     if starts < 1:
         raise ValueError(f"starts must be at least 1, got {starts}")
+    check_smooth(problem)  # before the global search spends anything
     tracker = BestTracker(fun, dim, budget, callback)
     seen: list[tuple[np.ndarray, np.ndarray]] = []
     halted: list[StopRun] = []
