@@ -51,7 +51,7 @@ from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeRes
 from tuner.problem import Problem
 from tuner.rollout import closed_loop
 
-__all__ = ["SmoothProblem", "check_smooth", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
+__all__ = ["SmoothProblem", "smoothing", "check_smooth", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
            "REVERSE_SWEEP"]
 
 #: Simulations a forward / a reverse derivative sweep through the rollout is charged
@@ -87,6 +87,20 @@ class SmoothProblem:
         """``casadi.Function`` ``(z) -> (cost, constraints)``."""
         return ca.Function("smooth", [self.z], [self.cost, self.constraints], ["z"],
                            ["cost", "g"])
+
+
+def smoothing(temperature: float, abs_smoothing: float, width: float) -> Smoothing:
+    """The surrogates' sharpness from the optimiser's options.
+
+    Raises
+    ------
+    SpecError
+        If one is not positive.
+    """
+    try:
+        return Smoothing(temperature, abs_smoothing, width)
+    except ValueError as exc:
+        raise SpecError("optimiser.options", str(exc)) from None
 
 
 def check_smooth(problem: Problem) -> None:
@@ -367,7 +381,7 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
                         "use cmaes, or hybrid, which holds them at its global search's best")
     tracker = BestTracker(fun, dim, budget, callback)
     start = start_point(x0, dim)
-    polisher = Polisher(problem, Smoothing(temperature, abs_smoothing, width), jit=jit,
+    polisher = Polisher(problem, smoothing(temperature, abs_smoothing, width), jit=jit,
                         tol=tol, max_iter=max_iter)
 
     def solve() -> tuple[bool, str]:

@@ -14,10 +14,11 @@ from __future__ import annotations
 import numpy as np
 
 from objectives.smooth import Smoothing
+from tuner.errors import SpecError
 from tuner.optimisers import cmaes
 from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeResult,
                                    StopRun)
-from tuner.optimisers.gradient import Polisher, check_smooth
+from tuner.optimisers.gradient import Polisher, check_smooth, smoothing
 from tuner.problem import Problem
 
 __all__ = ["minimize"]
@@ -46,12 +47,20 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
     popsize, sigma0
         CMA-ES's options.
     jit, temperature, abs_smoothing, width, tol, max_iter
-        IPOPT's options, as for ``ipopt``.
+        IPOPT's options, as for ``ipopt``. With integer parameters each start has
+        its own NLP (their values are numbers in it), so ``jit`` compiles once per
+        start.
+
+    Raises
+    ------
+    SpecError
+        If an option is out of range or the problem is not smooth (`check_smooth`).
     """
     if not 0.0 < global_share < 1.0:
-        raise ValueError(f"global_share must be in (0, 1), got {global_share}")
+        raise SpecError("optimiser.options.global_share", f"expected a fraction in (0, 1), "
+                        f"got {global_share}")
     if starts < 1:
-        raise ValueError(f"starts must be at least 1, got {starts}")
+        raise SpecError("optimiser.options.starts", f"expected at least 1, got {starts}")
     check_smooth(problem)  # before the global search spends anything
     tracker = BestTracker(fun, dim, budget, callback)
     seen: list[tuple[np.ndarray, np.ndarray]] = []
@@ -59,7 +68,7 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
 
     def recorded(Z: np.ndarray) -> np.ndarray:
         losses = tracker(Z)
-        seen.append((np.clip(Z, 0.0, 1.0), losses))
+        seen.append((np.clip(Z[:len(losses)], 0.0, 1.0), losses))
         return losses
 
     def generation(_: OptimizeResult) -> bool:
@@ -76,9 +85,9 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
                        popsize=popsize, sigma0=sigma0)
         if halted:
             raise halted[0]
-        smoothing = Smoothing(temperature, abs_smoothing, width)
+        sharpness = smoothing(temperature, abs_smoothing, width)
         integers = [p for p in problem.space.parameters if p.integer]
-        shared = None if integers else Polisher(problem, smoothing, jit=jit, tol=tol,
+        shared = None if integers else Polisher(problem, sharpness, jit=jit, tol=tol,
                                                 max_iter=max_iter)
         statuses = []
         for i, z in enumerate(_best_distinct(seen, starts)):
@@ -86,7 +95,7 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
                 break
             decoded = problem.space.decode(z[None, :])
             held = {p.name: float(decoded[p.name][0]) for p in integers}
-            polisher = shared or Polisher(problem, smoothing, held, jit=jit, tol=tol,
+            polisher = shared or Polisher(problem, sharpness, held, jit=jit, tol=tol,
                                           max_iter=max_iter)
             statuses.append(polisher.polish(tracker, z, tracker.remaining // (starts - i)))
         return False, "hybrid: cmaes, then ipopt " + ", ".join(statuses)
