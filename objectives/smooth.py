@@ -9,7 +9,7 @@ the window's start, s. The quantities are as in ``objectives.metrics``: ``y0``,
 ``rf``, ``delta = rf - y0``, ``s = sign(delta)``, ``scale`` (the spec's, else
 ``|delta|``), ``e = r - y``.
 
-Two smoothings, each a dimensionless fraction of the quantity's scale:
+Three smoothings, each a dimensionless fraction of the quantity's scale:
 
 - ``|e|`` becomes ``sqrt(e^2 + (a scale)^2)`` (``a`` = ``abs_smoothing``), an upper
   bound within ``a scale``;
@@ -18,16 +18,17 @@ Two smoothings, each a dimensionless fraction of the quantity's scale:
 - a count of samples beyond a level ``c`` becomes a sum of sigmoids
   ``sigmoid((q - c) / w)`` (``w`` = ``width``).
 
-Each constraint ``metric <= bound`` becomes ``g <= 0`` with ``g`` on the safe side
-of the exact test, so a point feasible for the surrogate is (up to the smoothings)
-feasible for the exact metrics:
+Each constraint ``metric <= bound`` becomes ``g <= 0``. The smooth absolute value
+and maximum err on the safe side of the exact test; the sigmoid counts are centred
+on it (the saturation count is shifted to the safe side). The exact loss has the
+last word on every answer:
 
 ``overshoot``, ``peak_error``, ``steady_state_error``, ``iae``, ``ise``, ``itae``,
 ``effort``, ``peak_abs``
     ``g = (smooth value - bound) / max(|bound|, 1e-6)``, the loss's normalisation.
 ``settling_time``
-    Every sample from the bound on is inside the band: ``g`` is the smooth maximum,
-    over the samples with ``tau >= bound``, of ``(|y - rf| / (band scale))^2``,
+    Every sample later than ``bound - dt`` (and the last one) is inside the band:
+    ``g`` is the smooth maximum over those samples of ``((y - rf) / (band scale))^2``,
     minus 1. This is ``T log`` of the integral of ``exp(violation / T)`` after the
     required time, divided by ``dt``: an integral of band violation that stays
     negative with room to spare inside the band, where a plain integral of the
