@@ -8,7 +8,6 @@ searches magnitudes evenly (bounds of one sign).
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import Any
 
 import numpy as np

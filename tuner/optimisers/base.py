@@ -7,9 +7,10 @@ Every optimiser works in the unit cube ``[0, 1]^n`` on a batched objective
 `BestTracker` sits between the optimiser and the objective. It clips rows into
 the cube, counts them, keeps the best one, enforces the budget as a hard cap and
 calls the user's callback after each generation or iteration. When the budget is
-used up or the callback asks to stop, it raises a private exception that
+used up or the callback asks to stop, it raises `StopRun`, which
 `BestTracker.run` turns into the final `OptimizeResult`, so pycma- and
-scipy-driven optimisers stop the same way.
+scipy-driven optimisers stop the same way. A gradient method, which runs its own
+rollouts, adds them to the count with `BestTracker.charge`.
 """
 
 from __future__ import annotations
