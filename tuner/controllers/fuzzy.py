@@ -1,4 +1,4 @@
-"""Fuzzy inference, batched over rows: Mamdani and zero-order Sugeno with two inputs.
+"""Fuzzy inference, batched over rows or symbolic: Mamdani and zero-order Sugeno, two inputs.
 
 Universes are normalised to ``[-1, 1]``; an input outside is clipped to it.
 
@@ -33,6 +33,17 @@ Mamdani
 Sugeno (zero order)
     ``sum_rules w * z[rules] / sum_rules w`` with output singletons ``z``;
     no rule fires: output 0.
+Backends
+    ``FuzzySystem.prepare`` derives, once per simulation, what does not change
+    between steps (set parameters, grouped rules, output memberships on the grid,
+    the exact centroid's coefficients); ``FuzzySystem.evaluate`` is the per-step
+    part. Both are written once against ``tuner.ops`` in its row layout (rows of
+    sets, ``(R, n)`` on NumPy and ``(1, n)`` on CasADi), so the same formulas run
+    batched on NumPy and symbolically on CasADi. Two NumPy paths are the same
+    formulas specialised: the four-rule evaluation of triangle partitions, and the
+    max over each output set's rules (one ``np.maximum.reduceat``; a fold of
+    ``fmax`` on CasADi). The bisector and mean of maximum run on NumPy only; on
+    CasADi a system must be smooth (``FuzzySystem.not_smooth``).
 """
 
 from __future__ import annotations
@@ -474,20 +485,19 @@ class FuzzySystem:
         x1 = ops.clip(x_first, -1.0, 1.0)
         x2 = ops.clip(x_second, -1.0, 1.0)
         rules = inference.rules
-        if inference.peaks[0] is not None and inference.peaks[1] is not None:
-            w, code = self._four_rules(x1, x2, rules, *inference.peaks)
-            consequent = np.minimum(code, self.output.size - 1)
+        four = inference.peaks[0] is not None and inference.peaks[1] is not None
+        if four:
+            w, consequent = self._four_rules(x1, x2, rules, *inference.peaks)
         else:
             w = self.firing(self.first.memberships(ops.row([x1]), inference.first, ops),
                             self.second.memberships(ops.row([x2]), inference.second, ops), ops)
-            w = ops.where(rules.fired, w, 0.0)
-            code, consequent = None, rules.consequent
+            w, consequent = ops.where(rules.fired, w, 0.0), rules.consequent
         if self.kind == "sugeno":
             values = _gather(inference.singletons, consequent)
             total = _total(w)
             return ops.where(total > 0, _total(w * values) / ops.fmax(total, _TINY), 0.0)[:, 0]
-        strength = rules.strength(w, ops) if code is None else _strength_of_four(w, code,
-                                                                                 self.output.size)
+        strength = (_strength_of_four(w, consequent, self.output.size) if four
+                    else rules.strength(w, ops))
         if inference.triangle is not None:
             return _triangle_centroid(strength, inference.triangle, self.implication, ops)
         return self._defuzzify(self._aggregate(strength, inference.output, ops), ops)
@@ -514,22 +524,28 @@ class FuzzySystem:
 
     def _four_rules(self, x1: np.ndarray, x2: np.ndarray, rules: RuleGroups,
                     peaks1: np.ndarray, peaks2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Strengths and consequent codes ``(R, 4)`` of the only rules that can fire (NumPy).
+        """Strengths and consequents ``(R, 4)`` of the only rules that can fire (NumPy).
 
         In a triangle partition an input lies between two neighbouring peaks and
         belongs to those two sets only (memberships ``1 - t`` and ``t``), so at most
         the four rules of those sets fire: 4 cells instead of ``n1 n2``. Cells with
-        no rule get strength 0 and code ``n_out``.
+        no rule get strength 0 and consequent 0.
         """
         k1, t1 = _between(x1, peaks1)
         k2, t2 = _between(x2, peaks2)
         n2 = peaks2.shape[-1]
-        cells = (k1 * n2 + k2)[:, None] + np.array([0, 1, n2, n2 + 1])
-        mu1 = np.stack([1 - t1, t1], axis=1)[:, :, None]
-        mu2 = np.stack([1 - t2, t2], axis=1)[:, None, :]
-        w = (mu1 * mu2 if self.and_method == "product" else np.minimum(mu1, mu2)).reshape(-1, 4)
-        code = _gather(rules.code, cells)
-        return np.where(code < self.output.size, w, 0.0), code
+        table = rules.code
+        cell = k1 * n2 + k2  # of the first of the four; the others follow
+        if table.shape[0] > 1:
+            cell += np.arange(table.shape[0]) * table.shape[1]
+        code = table.ravel()[cell[:, None] + np.array([0, 1, n2, n2 + 1])]
+        low1, low2 = 1 - t1, 1 - t2
+        combine = np.multiply if self.and_method == "product" else np.minimum
+        w = np.empty(code.shape)
+        for c, (mu1, mu2) in enumerate(((low1, low2), (low1, t2), (t1, low2), (t1, t2))):
+            combine(mu1, mu2, out=w[:, c])
+        top = self.output.size - 1
+        return np.where(code <= top, w, 0.0), np.minimum(code, top)
 
     def _output_grid(self, centres: Any, spread: Any, ops: Ops) -> tuple[Any, ...]:
         """Each output set's membership on the grid, ``(R|1, G)`` per set."""
@@ -604,18 +620,18 @@ def _between(x: np.ndarray, peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return k, np.clip((x - left) / (right - left), 0.0, 1.0)
 
 
-def _strength_of_four(w: np.ndarray, code: np.ndarray, n_out: int) -> np.ndarray:
+def _strength_of_four(w: np.ndarray, consequent: np.ndarray, n_out: int) -> np.ndarray:
     """``(R, n_out)``: each output set's largest strength among four cells ``(R, 4)``.
 
-    Cells coded ``n_out`` (no rule) go to a column that is dropped.
+    A cell with no rule has strength 0, so wherever it points it changes no maximum.
     """
     rows = w.shape[0]
-    flat = code + (np.arange(rows) * (n_out + 1))[:, None]
-    strength = np.zeros(rows * (n_out + 1))
+    flat = consequent + (np.arange(rows) * n_out)[:, None]
+    strength = np.zeros(rows * n_out)
     for c in range(4):  # max per output set over the four cells, column by column
         cell = flat[:, c]
         strength[cell] = np.maximum(strength[cell], w[:, c])
-    return strength.reshape(rows, n_out + 1)[:, :n_out]
+    return strength.reshape(rows, n_out)
 
 
 def _gather(table: Any, index: np.ndarray) -> Any:

@@ -9,6 +9,7 @@ limit or of any input it feeds (clamping anti-windup across the mixing).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -83,10 +84,11 @@ class LoopController:
         gains = tuple(n for loop in self.loops for n in loop.parameter_names)
         return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
 
-    @property
+    @functools.cached_property
     def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
         """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch on
-        NumPy; on CasADi each loop is evaluated on its own)."""
+        NumPy; on CasADi each loop is evaluated on its own). Computed once per
+        controller rather than hashing the fuzzy systems at every step."""
         banks: dict[Any, list[int]] = {}
         for j, loop in enumerate(self.loops):
             if isinstance(loop, FuzzyLoop):
