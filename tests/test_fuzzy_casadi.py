@@ -20,8 +20,8 @@ from tuner.spec import load, load_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: Smooth FLCs of every kind the CasADi path takes. position and yaw share one
-#: Sugeno system with Gaussian sets (a fuzzy bank on NumPy); tilt is a PD+I Mamdani
+#: Smooth FLCs of every kind the CasADi path takes. position (PD) and yaw (PI) share
+#: one Sugeno system with Gaussian sets (a fuzzy bank on NumPy); tilt is a PD+I Mamdani
 #: with Gaussian output sets (grid centroid); heading is a Mamdani with triangle sets
 #: throughout (four-rule path and exact centroid on NumPy, every rule on CasADi).
 SPEC = """
@@ -50,7 +50,7 @@ controller:
       gu: {bounds: [-20, -1]}
     - name: yaw
       type: flc
-      mode: pd
+      mode: pi
       measure: delta
       inference: sugeno
       and: product
@@ -254,3 +254,9 @@ def test_symbolic_rule_consequents_are_refused(problem) -> None:
     params = {name: ca.SX.sym(name) for name in loop.parameter_names}
     with pytest.raises(ValueError, match=r"position\.rule\.0\.0: a rule consequent"):
         loop.prepare(params, casadi_ops())
+
+
+def test_symbols_need_the_casadi_backend(problem) -> None:
+    params = {name: ca.SX.sym(name) for name in problem.controller.parameter_names}
+    with pytest.raises(TypeError, match=r"casadi_ops\(\)"):
+        problem.controller.prepare(params)

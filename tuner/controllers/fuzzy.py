@@ -118,13 +118,20 @@ def partition_parameters(shape: str, centres: Any, spread: Any) -> tuple[Any, ..
 def _gap_maps(n: int) -> tuple[np.ndarray, np.ndarray]:
     """``(n, n)`` matrices taking centres to the gap on the left and on the right of each."""
     gaps = np.diff(np.eye(n), axis=1)  # centres @ gaps = np.diff(centres)
-    return gaps[:, [0] + list(range(n - 1))], gaps[:, list(range(n - 1)) + [n - 2]]
+    return _frozen(gaps[:, [0] + list(range(n - 1))], gaps[:, list(range(n - 1)) + [n - 2]])
 
 
 @functools.lru_cache(maxsize=None)
 def _pairs(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     """``(n1, n1 n2)`` and ``(n2, n1 n2)``: memberships to cell ``i n2 + j``'s two terms."""
-    return np.kron(np.eye(n1), np.ones((1, n2))), np.kron(np.ones((1, n1)), np.eye(n2))
+    return _frozen(np.kron(np.eye(n1), np.ones((1, n2))), np.kron(np.ones((1, n1)), np.eye(n2)))
+
+
+def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The arrays made read-only (they are cached and shared)."""
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
@@ -518,8 +525,8 @@ class FuzzySystem:
 
     def firing(self, mu_first: Any, mu_second: Any, ops: Ops = NUMPY) -> Any:
         """Rule strengths ``(R, n1 n2)`` (cell ``i n2 + j``) from memberships ``(R, n1)``, ``(R, n2)``."""
-        spread_first, spread_second = _pairs(mu_first.shape[1], mu_second.shape[1])
-        left, right = mu_first @ spread_first, mu_second @ spread_second
+        first_to_cells, second_to_cells = _pairs(mu_first.shape[1], mu_second.shape[1])
+        left, right = mu_first @ first_to_cells, mu_second @ second_to_cells
         return left * right if self.and_method == "product" else ops.fmin(left, right)
 
     def _four_rules(self, x1: np.ndarray, x2: np.ndarray, rules: RuleGroups,
@@ -601,7 +608,7 @@ def _centroid_weights(resolution: int) -> tuple[np.ndarray, np.ndarray]:
     area[1:] += h / 2
     moment[:-1] += h / 6 * (2 * grid[:-1] + grid[1:])
     moment[1:] += h / 6 * (grid[:-1] + 2 * grid[1:])
-    return area[:, None], moment[:, None]
+    return _frozen(area[:, None], moment[:, None])
 
 
 def _between(x: np.ndarray, peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

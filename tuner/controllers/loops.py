@@ -102,7 +102,16 @@ class LoopController:
         array on NumPy, or to a number or a scalar expression (``casadi.SX``) on
         CasADi. On NumPy the loops of one fuzzy bank also get one inference for their
         stacked rows, one block of rows per loop, under ``#bank<b>``.
+
+        Raises
+        ------
+        TypeError
+            When CasADi expressions are given with the NumPy backend.
+        ValueError
+            On CasADi, when a fuzzy loop is not smooth or a rule consequent is symbolic.
         """
+        if ops.name == "numpy" and any(hasattr(v, "is_constant") for v in params.values()):
+            raise TypeError("CasADi parameters need prepare(params, casadi_ops())")
         out = dict(params)
         for loop in self.loops:
             out.update(loop.prepare(params, ops))
