@@ -7,6 +7,7 @@ closed-loop sample of the balancing robot.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import casadi as ca
@@ -122,7 +123,7 @@ def _symbolic_step(problem) -> ca.Function:
     p = ca.SX.sym("p", len(tuned))
     params = {name: p[i] for i, name in enumerate(tuned)}
     params.update({name: problem.values[name] for name in rules})  # set indices: numbers
-    prepared = controller.prepare(params, ops)
+    prepared = controller.prepare(params)  # CasADi values: the CasADi backend
     state = ca.SX.sym("state", sum(loop.state_size for loop in controller.loops))
     y, r = ca.SX.sym("y", len(controller.loops)), ca.SX.sym("r", len(controller.loops))
     u, following = controller.step(prepared, state, y, r, ops)
@@ -239,24 +240,38 @@ def test_closed_loop_samples_equal_simulate(problem) -> None:
     assert np.abs(got[-1] - got[0]).max() > 1e-3  # the loop moved the robot
 
 
-def test_non_smooth_systems_are_refused_on_casadi() -> None:
+def test_shipped_min_min_controller_equals_numpy_on_casadi() -> None:
+    """seed 001's three FLCs (triangles, min AND and implication, Table II on yaw): the
+    full rule table on CasADi equals the four-rule path and exact centroid on NumPy."""
     problem = build(load(ROOT / "configs" / "balancing_robot_flc.yaml"))
-    loop = problem.controller.loops[0]
-    assert loop.system.not_smooth() == ("and: min", "implication: min")
-    params = {name: ca.SX.sym(name) if ".rule." not in name else problem.values[name]
-              for name in loop.parameter_names}
-    with pytest.raises(ValueError, match="and: min, implication: min"):
-        loop.prepare(params, casadi_ops())
+    assert problem.controller.loops[0].system.not_smooth() == ("and: min", "implication: min")
+    assert not problem.controller.symbolic  # its rule consequents are tuned
+    step = _symbolic_step(problem)
+    p, state, y, r = _random_point(problem, 30, seed=4)
+    u, following = _numpy_step(problem, p, state, y, r)
+    for k in range(len(p)):
+        u_k, following_k = step(p[k], state[k], y[k], r[k])
+        np.testing.assert_allclose(u_k.full().ravel(), u[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(following_k.full().ravel(), following[k], rtol=0, atol=1e-12)
+
+
+def test_which_loops_run_on_casadi(problem) -> None:
+    assert [loop.symbolic for loop in problem.controller.loops] == [False, False, True, True]
+    assert not problem.controller.symbolic
+
+
+def test_bisector_is_refused_on_casadi(problem) -> None:
+    loop = problem.controller.loops[3]
+    bisector = dataclasses.replace(loop, structure=dataclasses.replace(
+        loop.structure, system=dataclasses.replace(loop.system, defuzzification="bisector")))
+    assert not bisector.symbolic
+    params = {name: ca.SX.sym(name) for name in bisector.parameter_names}
+    with pytest.raises(ValueError, match="defuzzification: bisector runs on NumPy only"):
+        bisector.prepare(params)
 
 
 def test_symbolic_rule_consequents_are_refused(problem) -> None:
     loop = problem.controller.loops[0]
     params = {name: ca.SX.sym(name) for name in loop.parameter_names}
     with pytest.raises(ValueError, match=r"position\.rule\.0\.0: a rule consequent"):
-        loop.prepare(params, casadi_ops())
-
-
-def test_symbols_need_the_casadi_backend(problem) -> None:
-    params = {name: ca.SX.sym(name) for name in problem.controller.parameter_names}
-    with pytest.raises(TypeError, match=r"casadi_ops\(\)"):
-        problem.controller.prepare(params)
+        loop.prepare(params)

@@ -17,11 +17,11 @@ constant matrix and elementwise operations read the same on both backends.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["Ops", "NUMPY", "casadi_ops"]
+__all__ = ["Ops", "NUMPY", "casadi_ops", "backend_of"]
 
 
 @dataclass(frozen=True)
@@ -116,3 +116,9 @@ def casadi_ops() -> Ops:
         pack=lambda components: ca.vertcat(*components),
         row=lambda components: ca.horzcat(*components),
     )
+
+
+def backend_of(values: Iterable[Any]) -> Ops:
+    """``casadi_ops()`` when some value is a CasADi object (SX, MX, DM), else ``NUMPY``."""
+    symbolic = any(type(v).__module__.split(".")[0] == "casadi" for v in values)
+    return casadi_ops() if symbolic else NUMPY

@@ -42,8 +42,9 @@ Backends
     batched on NumPy and symbolically on CasADi. Two NumPy paths are the same
     formulas specialised: the four-rule evaluation of triangle partitions, and the
     max over each output set's rules (one ``np.maximum.reduceat``; a fold of
-    ``fmax`` on CasADi). The bisector and mean of maximum run on NumPy only; on
-    CasADi a system must be smooth (``FuzzySystem.not_smooth``).
+    ``fmax`` on CasADi). The bisector and mean of maximum run on NumPy only
+    (``FuzzySystem.symbolic``); ``FuzzySystem.not_smooth`` names the choices that
+    a gradient method should avoid.
 """
 
 from __future__ import annotations
@@ -416,13 +417,20 @@ class FuzzySystem:
     def grid(self) -> np.ndarray:
         return np.linspace(-1.0, 1.0, self.resolution)
 
-    def not_smooth(self) -> tuple[str, ...]:
-        """The choices that keep this system off the CasADi backend (empty if none).
+    @property
+    def symbolic(self) -> bool:
+        """True when the system runs on CasADi: every choice but the bisector and the
+        mean of maximum, which have no CasADi form here."""
+        return self.kind == "sugeno" or self.defuzzification == "centroid"
 
-        The min of ``and`` and ``implication`` and the bisector and mean-of-maximum
-        defuzzifiers are not differentiable in the memberships; every set shape is
-        written with ``ops`` and runs (triangles and trapezoids are piecewise linear),
-        as does Mamdani's max aggregation.
+    def not_smooth(self) -> tuple[str, ...]:
+        """The choices that make the output not differentiable in the memberships.
+
+        Empty when the system is smooth enough for a gradient method: product
+        ``and`` and ``implication``, centroid or Sugeno. Every set shape is written
+        with ``ops`` (triangles and trapezoids are piecewise linear), as is
+        Mamdani's max aggregation, which is piecewise smooth. The min choices still
+        run on CasADi (``symbolic``), with kinks.
         """
         out = []
         if self.and_method != "product":
@@ -451,17 +459,16 @@ class FuzzySystem:
         singletons
             Sugeno output values ``(R|1, n_out)``.
         ops
-            The backend; on CasADi the system must be smooth (``not_smooth``).
+            The backend; on CasADi the system must be ``symbolic``.
 
         Raises
         ------
         ValueError
-            On CasADi, when some part of the system is not smooth.
+            On CasADi, for the bisector and mean-of-maximum defuzzifiers.
         """
-        if ops.name != "numpy" and self.not_smooth():
-            raise ValueError("fuzzy inference on CasADi needs smooth operators (and: product, "
-                             "implication: product, defuzzification: centroid); this system "
-                             f"has {', '.join(self.not_smooth())}")
+        if ops.name != "numpy" and not self.symbolic:
+            raise ValueError(f"defuzzification: {self.defuzzification} runs on NumPy only; "
+                             "on CasADi use centroid")
         groups = rules if isinstance(rules, RuleGroups) else RuleGroups.of(rules,
                                                                             self.output.size)
         peaks = (None, None)

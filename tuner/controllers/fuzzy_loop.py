@@ -15,9 +15,11 @@ tuned variable ``e``, ``de``, ``out``); ``<loop>.<var>.spread`` (Gaussian width
 factor or trapezoid plateau); ``<loop>.rule.<i>.<j>`` (consequent set index of the
 rule for set i of e and set j of de); ``<loop>.z.<label>`` (Sugeno singletons).
 
-On CasADi (``prepare(params, casadi_ops())``) every parameter may be a symbol
-except the rule consequents, which are set indices and must be numbers; the fuzzy
-system must be smooth (``FuzzySystem.not_smooth``).
+On CasADi (``prepare`` of CasADi values, or ``prepare(params, casadi_ops())``)
+every parameter may be a symbol except the rule consequents, which are set
+indices and must be numbers, and the system must not defuzzify by bisector or
+mean of maximum (``FuzzySystem.symbolic``). For gradients it should also be
+smooth (``FuzzySystem.not_smooth``).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from tuner.controllers.fuzzy import FuzzySystem
-from tuner.ops import NUMPY, Ops
+from tuner.ops import NUMPY, Ops, backend_of
 
 __all__ = ["FuzzyLoop", "FuzzyStructure", "centres_from_gaps", "MODES", "VARIABLES"]
 
@@ -137,6 +139,12 @@ class FuzzyLoop:
         return 1 if self.mode == "pd" else 2
 
     @property
+    def symbolic(self) -> bool:
+        """True when the loop runs on CasADi with every parameter a symbol: its system
+        has a CasADi form and no rule consequent is tuned."""
+        return self.system.symbolic and not self.structure.tuned_rules
+
+    @property
     def parameter_names(self) -> tuple[str, ...]:
         n = self.name
         names = [f"{n}.ge", f"{n}.gde", f"{n}.gu"] + ([f"{n}.gi"] if self.mode == "pd+i" else [])
@@ -156,11 +164,12 @@ class FuzzyLoop:
         e = r - y
         return [e] if self.mode == "pd" else [0.0 * e, e]
 
-    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
         """Derived values computed once per simulation: centres, rule table, singletons.
 
         ``params`` holds this loop's parameters: numbers or ``(R,)`` arrays on NumPy,
-        numbers or scalar expressions on CasADi. Returns entries
+        numbers or scalar expressions on CasADi (the backend when ``ops`` is None is
+        CasADi if some value is a CasADi object). Returns entries
         ``<loop>#centres.<var>`` (rows ``(R|1, n)``, or None for an explicit
         partition), ``<loop>#table`` (consequent indices), ``<loop>#spreads``,
         ``<loop>#singletons`` (Sugeno) and ``<loop>#inference`` (what
@@ -170,8 +179,10 @@ class FuzzyLoop:
         Raises
         ------
         ValueError
-            On CasADi, when a rule consequent is symbolic or the system is not smooth.
+            On CasADi, when a rule consequent is symbolic or the system has no CasADi
+            form.
         """
+        ops = backend_of(params.values()) if ops is None else ops
         n = self.name
         rows = max(np.size(v) for v in params.values()) if ops.name == "numpy" else 1
         out: dict[str, Any] = {}

@@ -18,7 +18,7 @@ import numpy as np
 from tuner.controllers.fuzzy import Inference
 from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
-from tuner.ops import NUMPY, Ops
+from tuner.ops import Ops, backend_of
 
 __all__ = ["LoopController", "mixing_name"]
 
@@ -84,6 +84,11 @@ class LoopController:
         gains = tuple(n for loop in self.loops for n in loop.parameter_names)
         return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
 
+    @property
+    def symbolic(self) -> bool:
+        """True when every loop runs on the CasADi backend."""
+        return all(loop.symbolic for loop in self.loops)
+
     @functools.cached_property
     def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
         """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch on
@@ -95,23 +100,21 @@ class LoopController:
                 banks.setdefault(loop.system, []).append(j)
         return tuple(tuple(b) for b in banks.values() if len(b) > 1)
 
-    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
         """The parameters plus what the loops derive from them once per simulation.
 
         ``params`` maps every name in ``parameter_names`` to a number or a ``(K,)``
         array on NumPy, or to a number or a scalar expression (``casadi.SX``) on
-        CasADi. On NumPy the loops of one fuzzy bank also get one inference for their
+        CasADi; without ``ops`` the backend is CasADi when some value is a CasADi
+        object. On NumPy the loops of one fuzzy bank also get one inference for their
         stacked rows, one block of rows per loop, under ``#bank<b>``.
 
         Raises
         ------
-        TypeError
-            When CasADi expressions are given with the NumPy backend.
         ValueError
-            On CasADi, when a fuzzy loop is not smooth or a rule consequent is symbolic.
+            On CasADi, when a fuzzy loop has no CasADi form (``FuzzyLoop.symbolic``).
         """
-        if ops.name == "numpy" and any(hasattr(v, "is_constant") for v in params.values()):
-            raise TypeError("CasADi parameters need prepare(params, casadi_ops())")
+        ops = backend_of(params.values()) if ops is None else ops
         out = dict(params)
         for loop in self.loops:
             out.update(loop.prepare(params, ops))

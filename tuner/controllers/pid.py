@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from tuner.ops import NUMPY, Ops
+from tuner.ops import Ops
 
 __all__ = ["PIDLoop"]
 
@@ -50,12 +50,13 @@ class PIDLoop:
     output_limits: tuple[float, float]
 
     state_size = 3  # integral, previous derivative input, filtered derivative
+    symbolic = True  # runs on the CasADi backend
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(f"{self.name}.{g}" for g in ("kp", "ki", "kd"))
 
-    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
         """Nothing to derive: a PID uses its gains as they are."""
         return {}
 
