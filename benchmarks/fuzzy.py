@@ -10,8 +10,10 @@ Part 1, one fuzzy system: 7 triangular sets on e, de and out, evenly spaced on
 AND, min implication, max aggregation, centroid defuzzification, and the 49 rules
 of ``generated_rules(7, 7, 7)``. Methods:
 
-* ``tuner``: ``FuzzySystem.infer`` on K = 1, 1024, 65536 rows per batched call
-  (time per row; its centroid is exact for triangle outputs, no grid).
+* ``tuner``: ``FuzzySystem.evaluate`` on K = 1, 1024, 65536 rows per batched call
+  (time per row; its centroid is exact for triangle outputs, no grid), after
+  ``FuzzySystem.prepare`` once, as a simulation does and as the alternatives build
+  their systems once.
 * scikit-fuzzy: ``ControlSystemSimulation``, one evaluation at a time, on a
   universe of 2401 and of 201 points (its cost and its error depend on it).
 * simpful: ``Mamdani_inference`` (centroid as a plain weighted mean over
@@ -53,7 +55,7 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sim import ROOT, best_time, print_environment, single_scenario_problem  # noqa: E402  (also puts ROOT on sys.path)
 
-from tuner.controllers.fuzzy import FuzzySystem, Partition, generated_rules  # noqa: E402
+from tuner.controllers.fuzzy import FuzzySystem, Inference, Partition, generated_rules  # noqa: E402
 from tuner.problem import Problem  # noqa: E402
 
 LABELS = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
@@ -97,8 +99,9 @@ def tuner_system() -> FuzzySystem:
                        implication="min", defuzzification="centroid")
 
 
-def tuner_infer(system: FuzzySystem, e: np.ndarray, de: np.ndarray) -> np.ndarray:
-    return system.infer(e, de, RULES, (CENTRES, CENTRES, CENTRES), (0.0, 0.0, 0.0))
+def tuner_inference(system: FuzzySystem) -> Inference:
+    """What the system derives once (as each simulation does), like the alternatives' set-up."""
+    return system.prepare(RULES, (CENTRES[None, :],) * 3, (0.0, 0.0, 0.0))
 
 
 def set_corners(i: int) -> tuple[float, ...]:
@@ -226,6 +229,7 @@ def part_one(quick: bool) -> None:
     rng = np.random.default_rng(0)
     inputs = rng.uniform(-1.0, 1.0, (n_inputs, 2))
     system = tuner_system()
+    inference = tuner_inference(system)
     print(f"Part 1: one fuzzy system, 7 x 7 x 7 triangular sets (shoulders at the ends), "
           f"Mamdani min/min/max, centroid, {RULES.size} rules = generated_rules(7, 7, 7); "
           f"{n_inputs} random inputs in [-1, 1]^2 for the alternatives")
@@ -235,13 +239,13 @@ def part_one(quick: bool) -> None:
         x = rng.uniform(-1.0, 1.0, (2, k))
         calls = max(1, 2048 // k)
         repeats = 5 if k < REFERENCE_K else 3
-        seconds, _ = best_time(lambda: [tuner_infer(system, x[0], x[1]) for _ in range(calls)],
-                               repeats)
-        rows.append(("tuner FuzzySystem.infer (batched)", str(k), seconds / (calls * k), None,
+        seconds, _ = best_time(lambda: [system.evaluate(x[0], x[1], inference)
+                                        for _ in range(calls)], repeats)
+        rows.append(("tuner FuzzySystem.evaluate (batched)", str(k), seconds / (calls * k), None,
                      f"best of {repeats}, {calls} call(s) each; exact centroid"))
         print(f"  tuner K={k}: {seconds / calls * 1e3:.3f} ms per call", flush=True)
     reference = rows[-1][2]
-    expected = tuner_infer(system, inputs[:, 0], inputs[:, 1])
+    expected = system.evaluate(inputs[:, 0], inputs[:, 1], inference)
 
     alternatives: list[tuple[str, str, Callable[[], Callable[[], np.ndarray]], str]] = []
     for points in SKFUZZY_POINTS:
