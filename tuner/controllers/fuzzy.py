@@ -1,4 +1,4 @@
-"""Fuzzy inference, batched over rows: Mamdani and zero-order Sugeno with two inputs.
+"""Fuzzy inference, batched over rows or symbolic: Mamdani and zero-order Sugeno, two inputs.
 
 Universes are normalised to ``[-1, 1]``; an input outside is clipped to it.
 
@@ -33,6 +33,18 @@ Mamdani
 Sugeno (zero order)
     ``sum_rules w * z[rules] / sum_rules w`` with output singletons ``z``;
     no rule fires: output 0.
+Backends
+    ``FuzzySystem.prepare`` derives, once per simulation, what does not change
+    between steps (set parameters, grouped rules, output memberships on the grid,
+    the exact centroid's coefficients); ``FuzzySystem.evaluate`` is the per-step
+    part. Both are written once against ``tuner.ops`` in its row layout (rows of
+    sets, ``(R, n)`` on NumPy and ``(1, n)`` on CasADi), so the same formulas run
+    batched on NumPy and symbolically on CasADi. Two NumPy paths are the same
+    formulas specialised: the four-rule evaluation of triangle partitions, and the
+    max over each output set's rules (one ``np.maximum.reduceat``; a fold of
+    ``fmax`` on CasADi). The bisector and mean of maximum run on NumPy only
+    (``FuzzySystem.symbolic``); ``FuzzySystem.not_smooth`` names the choices that
+    a gradient method should avoid.
 """
 
 from __future__ import annotations
@@ -107,13 +119,20 @@ def partition_parameters(shape: str, centres: Any, spread: Any) -> tuple[Any, ..
 def _gap_maps(n: int) -> tuple[np.ndarray, np.ndarray]:
     """``(n, n)`` matrices taking centres to the gap on the left and on the right of each."""
     gaps = np.diff(np.eye(n), axis=1)  # centres @ gaps = np.diff(centres)
-    return gaps[:, [0] + list(range(n - 1))], gaps[:, list(range(n - 1)) + [n - 2]]
+    return _frozen(gaps[:, [0] + list(range(n - 1))], gaps[:, list(range(n - 1)) + [n - 2]])
 
 
 @functools.lru_cache(maxsize=None)
 def _pairs(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     """``(n1, n1 n2)`` and ``(n2, n1 n2)``: memberships to cell ``i n2 + j``'s two terms."""
-    return np.kron(np.eye(n1), np.ones((1, n2))), np.kron(np.ones((1, n1)), np.eye(n2))
+    return _frozen(np.kron(np.eye(n1), np.ones((1, n2))), np.kron(np.ones((1, n1)), np.eye(n2)))
+
+
+def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The arrays made read-only (they are cached and shared)."""
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 def generated_rules(n_first: int, n_second: int, n_out: int) -> np.ndarray:
@@ -398,13 +417,20 @@ class FuzzySystem:
     def grid(self) -> np.ndarray:
         return np.linspace(-1.0, 1.0, self.resolution)
 
-    def not_smooth(self) -> tuple[str, ...]:
-        """The choices that keep this system off the CasADi backend (empty if none).
+    @property
+    def symbolic(self) -> bool:
+        """True when the system runs on CasADi: every choice but the bisector and the
+        mean of maximum, which have no CasADi form here."""
+        return self.kind == "sugeno" or self.defuzzification == "centroid"
 
-        The min of ``and`` and ``implication`` and the bisector and mean-of-maximum
-        defuzzifiers are not differentiable in the memberships; every set shape is
-        written with ``ops`` and runs (triangles and trapezoids are piecewise linear),
-        as does Mamdani's max aggregation.
+    def not_smooth(self) -> tuple[str, ...]:
+        """The choices that make the output not differentiable in the memberships.
+
+        Empty when the system is smooth enough for a gradient method: product
+        ``and`` and ``implication``, centroid or Sugeno. Every set shape is written
+        with ``ops`` (triangles and trapezoids are piecewise linear), as is
+        Mamdani's max aggregation, which is piecewise smooth. The min choices still
+        run on CasADi (``symbolic``), with kinks.
         """
         out = []
         if self.and_method != "product":
@@ -433,17 +459,16 @@ class FuzzySystem:
         singletons
             Sugeno output values ``(R|1, n_out)``.
         ops
-            The backend; on CasADi the system must be smooth (``not_smooth``).
+            The backend; on CasADi the system must be ``symbolic``.
 
         Raises
         ------
         ValueError
-            On CasADi, when some part of the system is not smooth.
+            On CasADi, for the bisector and mean-of-maximum defuzzifiers.
         """
-        if ops.name != "numpy" and self.not_smooth():
-            raise ValueError("fuzzy inference on CasADi needs smooth operators (and: product, "
-                             "implication: product, defuzzification: centroid); this system "
-                             f"has {', '.join(self.not_smooth())}")
+        if ops.name != "numpy" and not self.symbolic:
+            raise ValueError(f"defuzzification: {self.defuzzification} runs on NumPy only; "
+                             "on CasADi use centroid")
         groups = rules if isinstance(rules, RuleGroups) else RuleGroups.of(rules,
                                                                             self.output.size)
         peaks = (None, None)
@@ -474,20 +499,19 @@ class FuzzySystem:
         x1 = ops.clip(x_first, -1.0, 1.0)
         x2 = ops.clip(x_second, -1.0, 1.0)
         rules = inference.rules
-        if inference.peaks[0] is not None and inference.peaks[1] is not None:
-            w, code = self._four_rules(x1, x2, rules, *inference.peaks)
-            consequent = np.minimum(code, self.output.size - 1)
+        four = inference.peaks[0] is not None and inference.peaks[1] is not None
+        if four:
+            w, consequent = self._four_rules(x1, x2, rules, *inference.peaks)
         else:
             w = self.firing(self.first.memberships(ops.row([x1]), inference.first, ops),
                             self.second.memberships(ops.row([x2]), inference.second, ops), ops)
-            w = ops.where(rules.fired, w, 0.0)
-            code, consequent = None, rules.consequent
+            w, consequent = ops.where(rules.fired, w, 0.0), rules.consequent
         if self.kind == "sugeno":
             values = _gather(inference.singletons, consequent)
             total = _total(w)
             return ops.where(total > 0, _total(w * values) / ops.fmax(total, _TINY), 0.0)[:, 0]
-        strength = rules.strength(w, ops) if code is None else _strength_of_four(w, code,
-                                                                                 self.output.size)
+        strength = (_strength_of_four(w, consequent, self.output.size) if four
+                    else rules.strength(w, ops))
         if inference.triangle is not None:
             return _triangle_centroid(strength, inference.triangle, self.implication, ops)
         return self._defuzzify(self._aggregate(strength, inference.output, ops), ops)
@@ -508,28 +532,34 @@ class FuzzySystem:
 
     def firing(self, mu_first: Any, mu_second: Any, ops: Ops = NUMPY) -> Any:
         """Rule strengths ``(R, n1 n2)`` (cell ``i n2 + j``) from memberships ``(R, n1)``, ``(R, n2)``."""
-        spread_first, spread_second = _pairs(mu_first.shape[1], mu_second.shape[1])
-        left, right = mu_first @ spread_first, mu_second @ spread_second
+        first_to_cells, second_to_cells = _pairs(mu_first.shape[1], mu_second.shape[1])
+        left, right = mu_first @ first_to_cells, mu_second @ second_to_cells
         return left * right if self.and_method == "product" else ops.fmin(left, right)
 
     def _four_rules(self, x1: np.ndarray, x2: np.ndarray, rules: RuleGroups,
                     peaks1: np.ndarray, peaks2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Strengths and consequent codes ``(R, 4)`` of the only rules that can fire (NumPy).
+        """Strengths and consequents ``(R, 4)`` of the only rules that can fire (NumPy).
 
         In a triangle partition an input lies between two neighbouring peaks and
         belongs to those two sets only (memberships ``1 - t`` and ``t``), so at most
         the four rules of those sets fire: 4 cells instead of ``n1 n2``. Cells with
-        no rule get strength 0 and code ``n_out``.
+        no rule get strength 0 and consequent 0.
         """
         k1, t1 = _between(x1, peaks1)
         k2, t2 = _between(x2, peaks2)
         n2 = peaks2.shape[-1]
-        cells = (k1 * n2 + k2)[:, None] + np.array([0, 1, n2, n2 + 1])
-        mu1 = np.stack([1 - t1, t1], axis=1)[:, :, None]
-        mu2 = np.stack([1 - t2, t2], axis=1)[:, None, :]
-        w = (mu1 * mu2 if self.and_method == "product" else np.minimum(mu1, mu2)).reshape(-1, 4)
-        code = _gather(rules.code, cells)
-        return np.where(code < self.output.size, w, 0.0), code
+        table = rules.code
+        cell = k1 * n2 + k2  # of the first of the four; the others follow
+        if table.shape[0] > 1:
+            cell += np.arange(table.shape[0]) * table.shape[1]
+        code = table.ravel()[cell[:, None] + np.array([0, 1, n2, n2 + 1])]
+        low1, low2 = 1 - t1, 1 - t2
+        combine = np.multiply if self.and_method == "product" else np.minimum
+        w = np.empty(code.shape)
+        for c, (mu1, mu2) in enumerate(((low1, low2), (low1, t2), (t1, low2), (t1, t2))):
+            combine(mu1, mu2, out=w[:, c])
+        top = self.output.size - 1
+        return np.where(code <= top, w, 0.0), np.minimum(code, top)
 
     def _output_grid(self, centres: Any, spread: Any, ops: Ops) -> tuple[Any, ...]:
         """Each output set's membership on the grid, ``(R|1, G)`` per set."""
@@ -585,7 +615,7 @@ def _centroid_weights(resolution: int) -> tuple[np.ndarray, np.ndarray]:
     area[1:] += h / 2
     moment[:-1] += h / 6 * (2 * grid[:-1] + grid[1:])
     moment[1:] += h / 6 * (grid[:-1] + 2 * grid[1:])
-    return area[:, None], moment[:, None]
+    return _frozen(area[:, None], moment[:, None])
 
 
 def _between(x: np.ndarray, peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -604,18 +634,18 @@ def _between(x: np.ndarray, peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return k, np.clip((x - left) / (right - left), 0.0, 1.0)
 
 
-def _strength_of_four(w: np.ndarray, code: np.ndarray, n_out: int) -> np.ndarray:
+def _strength_of_four(w: np.ndarray, consequent: np.ndarray, n_out: int) -> np.ndarray:
     """``(R, n_out)``: each output set's largest strength among four cells ``(R, 4)``.
 
-    Cells coded ``n_out`` (no rule) go to a column that is dropped.
+    A cell with no rule has strength 0, so wherever it points it changes no maximum.
     """
     rows = w.shape[0]
-    flat = code + (np.arange(rows) * (n_out + 1))[:, None]
-    strength = np.zeros(rows * (n_out + 1))
+    flat = consequent + (np.arange(rows) * n_out)[:, None]
+    strength = np.zeros(rows * n_out)
     for c in range(4):  # max per output set over the four cells, column by column
         cell = flat[:, c]
         strength[cell] = np.maximum(strength[cell], w[:, c])
-    return strength.reshape(rows, n_out + 1)[:, :n_out]
+    return strength.reshape(rows, n_out)
 
 
 def _gather(table: Any, index: np.ndarray) -> Any:

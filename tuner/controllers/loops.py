@@ -9,6 +9,7 @@ limit or of any input it feeds (clamping anti-windup across the mixing).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +18,7 @@ import numpy as np
 from tuner.controllers.fuzzy import Inference
 from tuner.controllers.fuzzy_loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
-from tuner.ops import NUMPY, Ops
+from tuner.ops import Ops, backend_of
 
 __all__ = ["LoopController", "mixing_name"]
 
@@ -84,23 +85,36 @@ class LoopController:
         return gains + tuple(mixing_name(a, j) for a, j in self.mixing)
 
     @property
+    def symbolic(self) -> bool:
+        """True when every loop runs on the CasADi backend."""
+        return all(loop.symbolic for loop in self.loops)
+
+    @functools.cached_property
     def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
         """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch on
-        NumPy; on CasADi each loop is evaluated on its own)."""
+        NumPy; on CasADi each loop is evaluated on its own). Computed once per
+        controller rather than hashing the fuzzy systems at every step."""
         banks: dict[Any, list[int]] = {}
         for j, loop in enumerate(self.loops):
             if isinstance(loop, FuzzyLoop):
                 banks.setdefault(loop.system, []).append(j)
         return tuple(tuple(b) for b in banks.values() if len(b) > 1)
 
-    def prepare(self, params: dict[str, Any], ops: Ops = NUMPY) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
         """The parameters plus what the loops derive from them once per simulation.
 
         ``params`` maps every name in ``parameter_names`` to a number or a ``(K,)``
         array on NumPy, or to a number or a scalar expression (``casadi.SX``) on
-        CasADi. On NumPy the loops of one fuzzy bank also get one inference for their
+        CasADi; without ``ops`` the backend is CasADi when some value is a CasADi
+        object. On NumPy the loops of one fuzzy bank also get one inference for their
         stacked rows, one block of rows per loop, under ``#bank<b>``.
+
+        Raises
+        ------
+        ValueError
+            On CasADi, when a fuzzy loop has no CasADi form (``FuzzyLoop.symbolic``).
         """
+        ops = backend_of(params.values()) if ops is None else ops
         out = dict(params)
         for loop in self.loops:
             out.update(loop.prepare(params, ops))
