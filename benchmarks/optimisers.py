@@ -1,7 +1,8 @@
 """Compare the optimisers on every shipped config: simulations, wall time, final loss.
 
 For each ``configs/*.yaml`` it tunes with CMA-ES at the spec's budget, and with
-``hybrid`` and ``ipopt`` at half of it, each through ``tuner.tune.tune`` (the
+``hybrid`` and ``ipopt`` at half of it (each with the spec's options when the spec
+names that optimiser; hybrid otherwise with ``HYBRID``), each through ``tuner.tune.tune`` (the
 same path as ``tuner tune``, records in a temporary folder), and prints one
 Markdown table. A config whose controller cannot run on the CasADi backend is
 skipped, with the reason. ``--jit`` also times one
@@ -72,7 +73,8 @@ def main() -> None:
     paths = sorted((ROOT / "configs").glob("*.yaml"))
     if args.configs:
         paths = [p for p in paths if p.stem in args.configs]
-    print(f"load average {os.getloadavg()[0]:.1f}; hybrid options {HYBRID}\n")
+    print(f"load average {os.getloadavg()[0]:.1f}; hybrid options {HYBRID} unless the spec "
+          "gives its own\n")
     print("| config | method | simulations | wall time s | final loss | feasible |")
     print("|---|---|---|---|---|---|")
     notes = []
@@ -83,8 +85,11 @@ def main() -> None:
         if blocker is not None:
             notes.append(f"{path.stem}: skipped, its controller cannot run on CasADi ({blocker})")
             continue
-        methods = [("cmaes", budget, dict(problem.spec.optimiser.options)),
-                   ("hybrid", budget // 2, HYBRID), ("ipopt", budget // 2, {})]
+        given = problem.spec.optimiser
+        cmaes = dict(given.options) if given.name == "cmaes" else {}
+        hybrid = dict(given.options) if given.name == "hybrid" else HYBRID
+        methods = [("cmaes", budget, cmaes), ("hybrid", budget // 2, hybrid),
+                   ("ipopt", budget // 2, {})]
         for method, share, options in methods:
             simulations, wall, loss = run(problem, method, share, options)
             print(f"| {path.stem} | {method} | {simulations} | {wall:.1f} | {loss:.6g} "

@@ -91,8 +91,8 @@ objective:
     - {metric: effort, signal: VL, weight: 0.001}
 optimiser:
   name: hybrid      # CMA-ES, then IPOPT polish with exact gradients
-  budget: 1200
-  options: {popsize: 16, sigma0: 0.1}
+  budget: 2400
+  options: {popsize: 16, sigma0: 0.1, starts: 1}
 baseline:
   spec: nasir2013_flc.yaml
   gains: gains/nasir2013_flc_baseline.yaml
