@@ -221,8 +221,12 @@ class Polisher:
                "f": self.smooth.cost / scale, "g": self.smooth.constraints}
         options: dict[str, Any] = {
             "print_time": False,
+            # the quasi-Newton matrix starts (and stays) at least 10 I, so the first
+            # steps, along the gradient of a cost scaled to 1, stay within about a
+            # tenth of the cube: a polish nudges its start instead of leaping off
             "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
-                      "hessian_approximation": "limited-memory"}}
+                      "hessian_approximation": "limited-memory",
+                      "limited_memory_init_val": 10.0, "limited_memory_init_val_min": 10.0}}
         if jit:
             options.update({"jit": True, "compiler": "shell",
                             "jit_options": {"flags": ["-O1"], "verbose": False}})
