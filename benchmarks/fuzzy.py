@@ -35,7 +35,8 @@ scenario, and scaling gains that keep the robot up (the baseline gains file's fa
 over). ``Problem.simulate`` on K = 1, 64, 1024 candidates; then the same at the
 shipped config's 10 ms step and sample time, the rate tuning uses, where the
 target (<= 3 ms per candidate at K = 1024) is checked; K = 1024 there is the best
-of 3 runs.
+of 3 runs. The notes add the process's CPU time, which other sessions on a shared
+machine inflate less than the wall time.
 
 This is a benchmark, not a test: it prints a table and never fails on a timing.
 """
@@ -324,9 +325,12 @@ def time_loop(problem: Problem, gains: dict[str, float], batches: tuple[int, ...
     for k in batches:
         values = batch(problem, gains, k)
         repeats = 3 if k < 64 else (2 if k < TARGET_K else repeats_at_target)
+        start = time.process_time()
         seconds, trace = best_time(lambda: problem.simulate(values), repeats)
+        cpu = (time.process_time() - start) / repeats
         failed = int(np.isfinite(trace.failed_at).sum())
-        note = f"best of {repeats}" + (f"; {failed} of {k} rows fell" if failed else "")
+        note = (f"best of {repeats}; CPU {cpu / k * 1e3:.3f} ms/candidate (mean)"
+                + (f"; {failed} of {k} rows fell" if failed else ""))
         rows.append((label, k, seconds / k, note))
         print(f"  {label} K={k}: {seconds:.3f} s per call", flush=True)
     return rows
