@@ -38,13 +38,13 @@ class Ops:
         Elementwise minimum and maximum of two arguments.
     where
         ``where(condition, a, b)``: ``a`` where the condition holds, else ``b``.
+    row
+        Components side by side as a row layout: ``(K, n)`` on NumPy (``(1, n)``
+        when every component is a scalar), ``(1, n)`` on CasADi.
     unpack
         Split a batch ``(K, n)`` (or a column ``(n, 1)``) into its n components.
     pack
         Inverse of ``unpack``: components back into ``(K, n)`` (or ``(n, 1)``).
-    row
-        Components side by side as a row layout: ``(K, n)`` on NumPy (``(1, n)``
-        when every component is a scalar), ``(1, n)`` on CasADi.
     """
 
     name: str
@@ -59,9 +59,9 @@ class Ops:
     fmin: Callable[[Any, Any], Any]
     fmax: Callable[[Any, Any], Any]
     where: Callable[[Any, Any, Any], Any]
+    row: Callable[[Sequence[Any]], Any]
     unpack: Callable[[Any], list]
     pack: Callable[[Sequence[Any]], Any]
-    row: Callable[[Sequence[Any]], Any]
 
     def clip(self, value: Any, low: Any, high: Any) -> Any:
         """Clamp ``value`` elementwise to ``[low, high]``."""
@@ -89,9 +89,9 @@ NUMPY = Ops(
     fmin=np.minimum,
     fmax=np.maximum,
     where=np.where,
+    row=lambda components: np.atleast_2d(_numpy_pack(components)),
     unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
     pack=_numpy_pack,
-    row=lambda components: np.atleast_2d(_numpy_pack(components)),
 )
 
 
@@ -112,9 +112,9 @@ def casadi_ops() -> Ops:
         fmin=ca.fmin,
         fmax=ca.fmax,
         where=ca.if_else,
+        row=lambda components: ca.horzcat(*components),
         unpack=lambda x: [x[i] for i in range(x.shape[0])],
         pack=lambda components: ca.vertcat(*components),
-        row=lambda components: ca.horzcat(*components),
     )
 
 

@@ -85,7 +85,7 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
     plant
         Plant whose parameters are scalars or ``(R,)`` arrays (one variant per row).
     controller
-        ``prepare(params, ops)``, ``initial_state(y, r, ops)`` and
+        ``prepare(params)``, ``initial_state(y, r, ops)`` and
         ``step(params, state, y, r, ops)``.
     params
         Controller parameters, scalars or ``(R,)`` arrays.
@@ -107,7 +107,7 @@ def simulate(plant: Any, controller: Any, params: dict[str, Any], x0: np.ndarray
     rs = np.empty((n_rows, n_samples + 1, measured.size))
     failed_at = np.full(n_rows, np.inf)
     x = np.array(x0, dtype=float)
-    params = controller.prepare(params, ops)
+    params = controller.prepare(params)
     state = controller.initial_state(x[:, measured], schedule.references[0][rows], ops)
     dead = np.zeros(n_rows, dtype=bool)
     u_held = None

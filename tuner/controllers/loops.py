@@ -9,7 +9,6 @@ limit or of any input it feeds (clamping anti-windup across the mixing).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,11 +88,10 @@ class LoopController:
         """True when every loop runs on the CasADi backend."""
         return all(loop.symbolic for loop in self.loops)
 
-    @functools.cached_property
+    @property
     def fuzzy_banks(self) -> tuple[tuple[int, ...], ...]:
         """Indices of fuzzy loops that share one fuzzy system (evaluated as one batch on
-        NumPy; on CasADi each loop is evaluated on its own). Computed once per
-        controller rather than hashing the fuzzy systems at every step."""
+        NumPy; on CasADi each loop is evaluated on its own)."""
         banks: dict[Any, list[int]] = {}
         for j, loop in enumerate(self.loops):
             if isinstance(loop, FuzzyLoop):
@@ -118,10 +116,9 @@ class LoopController:
         out = dict(params)
         for loop in self.loops:
             out.update(loop.prepare(params, ops))
-        if ops.name == "numpy":
+        for b, bank in enumerate(self.fuzzy_banks if ops.name == "numpy" else ()):
             rows = max(np.size(v) for v in params.values())
-            for b, bank in enumerate(self.fuzzy_banks):
-                out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)
+            out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)
         return out
 
     def initial_state(self, y: Any, r: Any, ops: Ops) -> Any:
