@@ -16,12 +16,12 @@ from test_cli import ROOT, small_spec
 from test_optimisers import Recorder, sphere
 from tuner.checkpoint import CHECKPOINT, Journal, RunStart
 from tuner.cli import main
-from tuner.optimisers import OPTIMISERS, get_optimiser
+from tuner.optimisers import NEEDS_PROBLEM, OPTIMISERS, get_optimiser
 
 START = RunStart("", None, 0, 300, "cmaes", {}, [])
 
 
-@pytest.mark.parametrize("name", sorted(OPTIMISERS))
+@pytest.mark.parametrize("name", sorted(set(OPTIMISERS) - NEEDS_PROBLEM))
 def test_replay_continues_exactly_where_the_record_stops(tmp_path: Path, name: str) -> None:
     """Answering the first calls from the record, the optimiser asks what it asked before."""
     def run(journal: Journal, fun: Recorder):

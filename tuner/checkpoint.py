@@ -32,6 +32,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from tuner.errors import SpecError
+from tuner.optimisers import NEEDS_PROBLEM
 from tuner.problem import Problem, build
 from tuner.records import plain, write_text
 from tuner.spec import load_text
@@ -170,6 +171,10 @@ def resume(run_dir: Path, args: argparse.Namespace) -> tuple[Problem, Journal]:
     if given:
         raise SpecError("--resume", f"continues the run as it started: drop {', '.join(given)}")
     journal = Journal.resume(run_dir)
+    if journal.start.optimiser in NEEDS_PROBLEM:
+        raise SpecError("--resume", f"a {journal.start.optimiser} run cannot be resumed: IPOPT "
+                                    "iterates on the CasADi loop, not through the replayable "
+                                    "objective; start it again")
     source = journal.start.source
     return build(load_text(journal.start.spec_text, Path(source) if source else None)), journal
 

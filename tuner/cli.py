@@ -381,7 +381,7 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
         (("--resume",), {"metavar": "RUN", "help": "continue the interrupted run in RUN"}),
         (("--budget",), {"type": int, "metavar": "N", "help": "simulations (candidates)"}),
         (("--seed",), {"type": int, "metavar": "S", "help": "random seed (default: the spec's)"}),
-        (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead"}),
+        (("--optimiser",), {"metavar": "NAME", "help": "cmaes | de | nelder-mead | ipopt | hybrid"}),
         (("--start",), {"metavar": "GAINS", "help": "start the search from a gains file "
                                                     "(e.g. a baseline's)"}),
         _OUT,

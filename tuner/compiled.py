@@ -195,8 +195,10 @@ def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
     symbolic_plant = dataclasses.replace(
         problem.plant, **{name: symbols[i] for i, name in enumerate(fields)})
     loop = closed_loop(problem, symbolic_plant, symbols)
+    inputs = loop.sample.sx_in()
+    sample = ca.Function("sample", inputs, loop.sample.call(inputs)[:2])  # z_next, u
     generator = ca.CodeGenerator("sample.c", {"with_header": False, "casadi_int": "long long int"})
-    generator.add(loop.sample)
+    generator.add(sample)
     source = generator.dump() + DRIVER
     library = _build(source)
     library.rollout.restype = ctypes.c_int

@@ -7,16 +7,21 @@ CasADi column vectors of shape ``(n, 1)``.
 A vector is split into its components with ``ops.unpack`` and put back together
 with ``ops.pack``; a NumPy component is a ``(K,)`` array, a CasADi component a
 scalar expression.
+
+Formulas over several items per row (the sets of a fuzzy partition, say) use a
+*row* layout instead: ``ops.row`` puts components side by side, ``(K, n)`` on
+NumPy and ``(1, n)`` on CasADi, so slices ``a[:, i:j]``, products ``a @ M`` with a
+constant matrix and elementwise operations read the same on both backends.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["Ops", "NUMPY", "casadi_ops"]
+__all__ = ["Ops", "NUMPY", "casadi_ops", "backend_of"]
 
 
 @dataclass(frozen=True)
@@ -33,6 +38,9 @@ class Ops:
         Elementwise minimum and maximum of two arguments.
     where
         ``where(condition, a, b)``: ``a`` where the condition holds, else ``b``.
+    row
+        Components side by side as a row layout: ``(K, n)`` on NumPy (``(1, n)``
+        when every component is a scalar), ``(1, n)`` on CasADi.
     unpack
         Split a batch ``(K, n)`` (or a column ``(n, 1)``) into its n components.
     pack
@@ -60,6 +68,7 @@ class Ops:
     fmin: Callable[[Any, Any], Any]
     fmax: Callable[[Any, Any], Any]
     where: Callable[[Any, Any, Any], Any]
+    row: Callable[[Sequence[Any]], Any]
     unpack: Callable[[Any], list]
     pack: Callable[[Sequence[Any]], Any]
     matvec: Callable[[Any, Any], Any]
@@ -97,6 +106,7 @@ NUMPY = Ops(
     fmin=np.minimum,
     fmax=np.maximum,
     where=np.where,
+    row=lambda components: np.atleast_2d(_numpy_pack(components)),
     unpack=lambda x: [x[..., i] for i in range(x.shape[-1])],
     pack=_numpy_pack,
     matvec=lambda m, x: np.matmul(m, x[..., None])[..., 0],
@@ -121,8 +131,15 @@ def casadi_ops() -> Ops:
         fmin=ca.fmin,
         fmax=ca.fmax,
         where=ca.if_else,
+        row=lambda components: ca.horzcat(*components),
         unpack=lambda x: [x[i] for i in range(x.shape[0])],
         pack=lambda components: ca.vertcat(*components),
         matvec=lambda m, x: ca.mtimes(ca.DM(m), x),
         call=lambda function, inputs: function.call(list(inputs)),
     )
+
+
+def backend_of(values: Iterable[Any]) -> Ops:
+    """``casadi_ops()`` when some value is a CasADi object (SX, MX, DM), else ``NUMPY``."""
+    symbolic = any(type(v).__module__.split(".")[0] == "casadi" for v in values)
+    return casadi_ops() if symbolic else NUMPY

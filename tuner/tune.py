@@ -23,7 +23,7 @@ from objectives.specs import INFEASIBLE
 from tuner.checkpoint import Journal
 from tuner.errors import SpecError
 from tuner.executors import Executor
-from tuner.optimisers import OptimizeResult, get_optimiser
+from tuner.optimisers import NEEDS_PROBLEM, OptimizeResult, get_optimiser
 from tuner.outcome import Outcome, evaluate_outcome
 from tuner.problem import Problem, build
 from tuner.progress import Progress
@@ -106,9 +106,10 @@ def tune(problem: Problem, run_dir: Path, budget: int, seed: int, optimiser: str
         objective = executor.objective(stage_problem)
         if journal:
             objective = journal.wrap(objective)
+        extra = {"problem": stage_problem} if optimiser in NEEDS_PROBLEM else {}
         try:
             result = minimize(objective, sub.dim, max(share, 1), rng, x0=sub.start(),
-                              callback=callback, steps=sub.steps(), **options)
+                              callback=callback, steps=sub.steps(), **extra, **options)
         except TypeError as exc:
             raise SpecError("optimiser.options", str(exc)) from None
         except KeyboardInterrupt:

@@ -64,7 +64,8 @@ class RelayLoop:
     parameter_names: tuple[str, ...] = ()
     output_limits: tuple[float, float] = (-np.inf, np.inf)
 
-    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
+        """Nothing to derive: the relay has no parameters."""
         return {}
 
     def initial_state(self, y: Any, r: Any) -> list[Any]:

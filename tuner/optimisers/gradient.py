@@ -1,0 +1,397 @@
+"""Gradient-based tuning: IPOPT on the CasADi closed loop with exact reverse-mode gradients.
+
+The NLP, over the tunable parameters in the unit cube ``z`` (bounds 0 and 1)::
+
+    minimise   sum_terms weight * smooth metric / cost at the start
+    subject to g_c(z) <= 0   for every constraint of every scenario
+
+Every scenario is one ``Function.mapaccum`` rollout (``tuner.rollout``) of the
+same plant and controller code as the NumPy simulation; all scenarios are in one
+NLP. The cost terms and the constraints (bounds tightened by the spec's margin,
+as the loss does) are the smooth surrogates of ``objectives.smooth``. Log-scaled
+parameters are decoded with ``Parameter.decode_smooth``. IPOPT (bundled with
+casadi) uses a limited-memory Hessian, so only first derivatives are needed:
+CasADi's algorithmic differentiation gives them exactly.
+
+The answer is scored by the exact loss (``fun``, the NumPy path): IPOPT's end
+point is evaluated like any candidate and the tracker keeps the better of it and
+the start.
+
+Counting simulations (the budget's unit: one candidate on every scenario)
+-------------------------------------------------------------------------
+A call of IPOPT's objective or constraint function is one simulation. A
+derivative sweep through the rollout is charged what it costs in wall time,
+measured on the robot: a reverse sweep ``REVERSE_SWEEP`` (5) simulations, a
+forward sweep ``FORWARD_SWEEP`` (2). An objective gradient (one forward pass and
+one reverse sweep) counts 6; a constraint Jacobian counts
+``1 + min(2 P, 5 C)`` for P free parameters and C constraints (P forward or C
+reverse sweeps, whichever is cheaper). The scoring of the end point by the exact
+loss is one more. IPOPT's iteration limit is set from the remaining budget at the
+cost of one iteration with two trial points (the mean we measured on the robot);
+a polish whose budget does not cover one iteration is not started, and a line
+search that backtracks more than that can overrun the budget by a few
+simulations, which are counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from objectives.smooth import (SMOOTH_VALUES, Smoothing, input_constraint, input_value,
+                               response_constraint, response_value)
+from tuner.controllers.fuzzy_loop import FuzzyLoop
+from tuner.errors import SpecError
+from tuner.ops import casadi_ops
+from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeResult,
+                                   start_point)
+from tuner.problem import Problem
+from tuner.rollout import closed_loop
+
+__all__ = ["SmoothProblem", "smoothing", "check_smooth", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
+           "REVERSE_SWEEP"]
+
+#: Simulations a forward / a reverse derivative sweep through the rollout is charged
+#: (its wall time over one objective evaluation's: 1.7 and 5 on the robot's PID loops).
+FORWARD_SWEEP, REVERSE_SWEEP = 2, 5
+
+
+@dataclass(frozen=True)
+class SmoothProblem:
+    """The smooth tuning problem of a Problem as CasADi expressions.
+
+    Attributes
+    ----------
+    z
+        ``MX`` symbol of the free (continuous) unit-cube coordinates.
+    free
+        Indices into the space of the coordinates in ``z``.
+    cost
+        Smooth cost (unscaled, the spec's cost units).
+    constraints
+        ``(C,)`` expression, feasible where every entry is ``<= 0``.
+    labels
+        ``scenario.signal.metric`` of each constraint.
+    """
+
+    z: Any
+    free: np.ndarray
+    cost: Any
+    constraints: Any
+    labels: tuple[str, ...]
+
+    def function(self) -> Any:
+        """``casadi.Function`` ``(z) -> (cost, constraints)``."""
+        return ca.Function("smooth", [self.z], [self.cost, self.constraints], ["z"],
+                           ["cost", "g"])
+
+
+def smoothing(temperature: float, abs_smoothing: float, width: float) -> Smoothing:
+    """The surrogates' sharpness from the optimiser's options.
+
+    Raises
+    ------
+    SpecError
+        If one is not positive.
+    """
+    try:
+        return Smoothing(temperature, abs_smoothing, width)
+    except ValueError as exc:
+        raise SpecError("optimiser.options", str(exc)) from None
+
+
+def check_smooth(problem: Problem) -> None:
+    """Refuse a problem the gradient optimisers cannot differentiate.
+
+    Raises
+    ------
+    SpecError
+        If a fuzzy loop is not smooth or a cost term's metric has no smooth form.
+    """
+    for index, loop in enumerate(problem.controller.loops):
+        rough = loop.system.not_smooth() if isinstance(loop, FuzzyLoop) else ()
+        if rough:
+            raise SpecError(f"controller.loops[{index}]", f"fuzzy loop {loop.name!r} is not "
+                            f"smooth ({', '.join(rough)}); the gradient optimisers need "
+                            "and: product, implication: product and centroid defuzzification")
+    for index, term in enumerate(problem.spec.cost):
+        if term.metric not in SMOOTH_VALUES:
+            raise SpecError(f"objective.cost[{index}].metric",
+                            f"{term.metric} has no smooth form for a gradient optimiser; "
+                            f"use one of {', '.join(SMOOTH_VALUES)}")
+
+
+def smooth_problem(problem: Problem, smoothing: Smoothing,
+                   held: dict[str, float] | None = None) -> SmoothProblem:
+    """Build the smooth cost and constraints of ``problem`` over its unit cube.
+
+    Integer parameters (rule consequents) are not variables: ``held`` gives
+    their values, which enter the closed loop as numbers.
+
+    Raises
+    ------
+    SpecError
+        As `check_smooth`.
+    """
+    check_smooth(problem)
+    ops = casadi_ops()
+    space = problem.space
+    free = np.array([i for i, p in enumerate(space.parameters) if not p.integer], dtype=int)
+    z = ca.MX.sym("z", free.size)
+    values: dict[str, Any] = {**problem.values, **{p.name: (held or {})[p.name]
+                                                   for p in space.parameters if p.integer}}
+    values.update({space.parameters[i].name: space.parameters[i].decode_smooth(z[k], ops)
+                   for k, i in enumerate(free)})
+    channels = problem.channels()
+    cost, constraints, labels = 0.0, [], []
+    for index, sc in enumerate(problem.spec.scenarios):
+        loop = closed_loop(problem, problem.scenario_plant(index))
+        trace = loop.scenario(problem, index)(ca.vertcat(*[values[n] for n in loop.names]))
+        for term in problem.spec.cost:
+            if term.scenario in (None, sc.name):
+                ch = channels[(sc.name, term.signal)]
+                tau, args = _signal(problem, ch, index, trace)
+                value = input_value if ch.kind == "input" else response_value
+                cost = cost + term.weight * value(term.metric, tau, **args, smoothing=smoothing)
+        for c in problem.constraints:
+            if c.scenario != sc.name:
+                continue
+            ch = channels[(sc.name, c.signal)]
+            tau, args = _signal(problem, ch, index, trace)
+            bound = c.bound - problem.spec.margin * abs(c.bound)  # as the search's loss
+            if ch.kind == "input":
+                g = input_constraint(c.metric, bound, tau, **args, smoothing=smoothing)
+            else:
+                g = response_constraint(c.metric, bound, tau, **args, band=ch.band,
+                                        smoothing=smoothing)
+            constraints.append(g)
+            labels.append(f"{c.scenario}.{c.signal}.{c.metric}")
+    return SmoothProblem(z, free, ca.MX(cost), ca.vertcat(*constraints), tuple(labels))
+
+
+def _signal(problem: Problem, ch: Any, index: int,
+            trace: tuple[Any, Any, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+    """A channel's window of scenario ``index``'s rollout ``(Z, U, V)``: times from the
+    window's start (s) and the keyword arguments of ``objectives.smooth``."""
+    Z, U, V = trace
+    window = ch.window
+    t = problem.schedule.t
+    tau = t[window] - t[window.start]
+    if ch.kind == "input":
+        return tau, {"u": U[ch.column, window], "v": V[ch.column, window],
+                     "limits": ch.limits, "dt_hold": problem.controller.dt}
+    r = np.zeros(tau.size) if ch.reference is None else \
+        problem.schedule.references[window, index, ch.reference]
+    return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale}
+
+
+class Polisher:
+    """IPOPT on a Problem's smooth form, started from any unit-cube point.
+
+    Parameters
+    ----------
+    problem
+        The problem (its space: the parameters to tune).
+    smoothing
+        The surrogates' sharpness.
+    held
+        Values of the integer parameters, held while the others are polished.
+    jit
+        Compile the NLP's functions with the C compiler (CasADi's ``shell``
+        compiler) before solving; needs a compiler on the PATH.
+    tol
+        IPOPT's convergence tolerance (on the scaled NLP).
+    max_iter
+        Cap on IPOPT iterations per start (the budget may lower it).
+    """
+
+    def __init__(self, problem: Problem, smoothing: Smoothing,
+                 held: dict[str, float] | None = None, jit: bool = False,
+                 tol: float = 1e-6, max_iter: int = 200) -> None:
+        self.smooth = smooth_problem(problem, smoothing, held)
+        self.n_free = int(self.smooth.free.size)
+        self.n_constraints = int(self.smooth.constraints.numel())
+        self._max_iter = max_iter
+        self._function = self.smooth.function()
+        scale = ca.MX.sym("cost_scale")
+        nlp = {"x": self.smooth.z, "p": scale,
+               "f": self.smooth.cost / scale, "g": self.smooth.constraints}
+        options: dict[str, Any] = {
+            "print_time": False,
+            # the quasi-Newton matrix starts (and stays) at least 10 I, so the first
+            # steps, along the gradient of a cost scaled to 1, stay within about a
+            # tenth of the cube: a polish nudges its start instead of leaping off
+            "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
+                      "hessian_approximation": "limited-memory",
+                      "limited_memory_init_val": 10.0, "limited_memory_init_val_min": 10.0}}
+        if jit:
+            options.update({"jit": True, "compiler": "shell",
+                            "jit_options": {"flags": ["-O1"], "verbose": False}})
+        self._limit = _IterationLimit(self.n_free, self.n_constraints, 1)
+        options["iteration_callback"] = self._limit
+        self._solver = ca.nlpsol("polish", "ipopt", nlp, options)
+
+    @property
+    def simulations_per_iteration(self) -> int:
+        """Simulations of one IPOPT iteration with two trial points (module docstring)."""
+        return 3 * (1 + 1) + self._gradient_cost + self._jacobian_cost
+
+    @property
+    def _gradient_cost(self) -> int:
+        return 1 + REVERSE_SWEEP
+
+    @property
+    def _jacobian_cost(self) -> int:
+        return 1 + min(FORWARD_SWEEP * self.n_free, REVERSE_SWEEP * self.n_constraints)
+
+    def polish(self, tracker: BestTracker, z0: np.ndarray, budget: int) -> str:
+        """Polish from ``z0``, charge ``tracker`` and score the end point by its exact loss.
+
+        The tracker (whose objective is the exact loss) evaluates the end point
+        as one more simulation and counts one iteration, so the callback sees
+        (and the records keep) whichever of the points so far is best.
+
+        Returns
+        -------
+        str
+            IPOPT's return status.
+        """
+        budget = min(budget, tracker.remaining) - 1
+        if budget < 1 + self.simulations_per_iteration:
+            return "not started (budget below one iteration)"
+        z, simulations, status = self.solve(z0, budget)
+        tracker(z[None, :])
+        tracker.charge(simulations)
+        tracker.end_iteration()
+        return status
+
+    def evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        """Smooth cost and ``(C,)`` constraints at a full unit-cube point ``z``."""
+        cost, g = self._function(np.asarray(z)[self.smooth.free])
+        return float(cost), np.array(g).ravel()
+
+    def solve(self, z0: np.ndarray, budget: int) -> tuple[np.ndarray, int, str]:
+        """Polish from ``z0`` within about ``budget`` simulations.
+
+        Returns
+        -------
+        z, simulations, status
+            The end point (full unit-cube vector, inside the cube): the lowest-cost
+            iterate that met every smooth constraint, else the last; the simulations
+            spent (counted as in the module docstring) and IPOPT's return status.
+        """
+        cost0, _ = self.evaluate(z0)
+        scale = abs(cost0) if np.isfinite(cost0) and cost0 != 0 else 1.0
+        self._limit.start(max(1, min(self._max_iter,
+                                     (budget - 1) // self.simulations_per_iteration)))
+        out = self._solver(x0=np.asarray(z0)[self.smooth.free], p=scale, lbx=0.0, ubx=1.0,
+                           lbg=-np.inf, ubg=0.0)
+        stats = self._solver.stats()
+        simulations = (1 + stats["n_call_nlp_f"] + stats["n_call_nlp_g"]
+                       + self._gradient_cost * stats["n_call_nlp_grad_f"]
+                       + self._jacobian_cost * stats["n_call_nlp_jac_g"])
+        z = np.array(z0, dtype=float)
+        end = np.array(out["x"]).ravel() if self._limit.best is None else self._limit.best[1]
+        z[self.smooth.free] = np.clip(end, 0.0, 1.0)
+        return z, simulations, str(stats["return_status"])
+
+
+class _IterationLimit(ca.Callback):
+    """IPOPT's iteration callback: stops it after ``iterations`` and keeps its best iterate.
+
+    ``best`` is ``(scaled cost, x)`` of the lowest-cost iterate that met every
+    smooth constraint (None if none did): an interior-point method's last iterate
+    need not be feasible when the iteration limit stops it.
+    """
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1,
+                       "p": np_, "lam_p": np_}
+        self.start(1)
+        self.construct("iteration_limit", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
+
+    def start(self, iterations: int) -> None:
+        """Allow ``iterations`` more iterations and forget the previous run."""
+        self.iterations = iterations
+        self.seen = 0
+        self.best: tuple[float, np.ndarray] | None = None
+
+    def eval(self, arg: Any) -> list[int]:
+        values = dict(zip((ca.nlpsol_out(i) for i in range(ca.nlpsol_n_out())), arg))
+        g = np.array(values["g"]).ravel()
+        f = float(values["f"])
+        if (g.size == 0 or g.max() <= 0) and (self.best is None or f < self.best[0]):
+            self.best = (f, np.array(values["x"]).ravel())
+        self.seen += 1  # the first call is the start point (iteration 0)
+        return [int(self.seen > self.iterations)]
+
+
+def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
+             x0: np.ndarray | None = None, callback: Callback | None = None, *,
+             problem: Problem, steps: np.ndarray | None = None, jit: bool = False,
+             temperature: float = Smoothing.temperature,
+             abs_smoothing: float = Smoothing.abs_smoothing, width: float = Smoothing.width,
+             tol: float = 1e-6, max_iter: int = 200) -> OptimizeResult:
+    """Minimise ``problem``'s loss with IPOPT on its smooth form, from ``x0``.
+
+    The start is evaluated first (exact loss), then IPOPT runs once; its end
+    point is scored by the exact loss and the better of the two is returned.
+
+    Parameters
+    ----------
+    fun
+        The exact batched loss (``problem.loss`` on the problem's space).
+    dim, budget, rng, x0, callback
+        As for every optimiser; ``rng`` is unused (the method is deterministic).
+    problem
+        The Problem whose smooth form IPOPT solves.
+    steps
+        Accepted for a uniform call and unused.
+    jit
+        Compile the NLP with the C compiler first.
+    temperature, abs_smoothing, width
+        The surrogates' sharpness (`objectives.smooth.Smoothing`).
+    tol, max_iter
+        IPOPT's tolerance and iteration cap.
+
+    Raises
+    ------
+    SpecError
+        If a tuned parameter is an integer (a rule consequent).
+    """
+    integers = [p.name for p in problem.space.parameters if p.integer]
+    if integers:
+        raise SpecError("optimiser.name", "ipopt cannot tune integer parameters (rule "
+                        f"consequents: {', '.join(integers[:3])}{', ...' if len(integers) > 3 else ''}); "
+                        "use cmaes, or hybrid, which holds them at its global search's best")
+    tracker = BestTracker(fun, dim, budget, callback)
+    start = start_point(x0, dim)
+    polisher = Polisher(problem, smoothing(temperature, abs_smoothing, width), jit=jit,
+                        tol=tol, max_iter=max_iter)
+
+    def solve() -> tuple[bool, str]:
+        tracker(start[None, :])
+        tracker.end_iteration()
+        status = polisher.polish(tracker, start, tracker.remaining)
+        return status == "Solve_Succeeded", f"ipopt: {status}"
+
+    return tracker.run(solve)
