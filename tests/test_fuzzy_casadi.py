@@ -275,3 +275,20 @@ def test_symbolic_rule_consequents_are_refused(problem) -> None:
     params = {name: ca.SX.sym(name) for name in loop.parameter_names}
     with pytest.raises(ValueError, match=r"position\.rule\.0\.0: a rule consequent"):
         loop.prepare(params)
+
+
+def test_numeric_parameters_serve_a_symbolic_step(problem) -> None:
+    """Parameters given as numbers, the state and measurements symbolic (CasADi step)."""
+    ops, controller = casadi_ops(), problem.controller
+    tuned, _ = _split(problem)
+    p, state, y, r = _random_point(problem, 5, seed=5)
+    values = {**problem.values, **{name: float(p[0, i]) for i, name in enumerate(tuned)}}
+    prepared = controller.prepare(values, ops)
+    s_sym = ca.SX.sym("s", state.shape[1])
+    y_sym, r_sym = ca.SX.sym("y", y.shape[1]), ca.SX.sym("r", r.shape[1])
+    step = ca.Function("step", [s_sym, y_sym, r_sym],
+                       list(controller.step(prepared, s_sym, y_sym, r_sym, ops)))
+    u, _ = _numpy_step(problem, np.repeat(p[:1], 5, axis=0), state, y, r)
+    for k in range(5):
+        np.testing.assert_allclose(step(state[k], y[k], r[k])[0].full().ravel(), u[k],
+                                   rtol=0, atol=1e-12)

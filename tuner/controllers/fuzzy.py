@@ -491,7 +491,8 @@ class FuzzySystem:
         """Crisp output in ``[-1, 1]`` for each row: ``(R,)``, or a scalar on CasADi.
 
         ``x_first`` and ``x_second`` are the normalised inputs ``(R,)`` (scalars on
-        CasADi), clipped to ``[-1, 1]`` here. On NumPy, when both inputs are
+        CasADi), clipped to ``[-1, 1]`` here; an inference prepared from numbers
+        serves either backend. On NumPy, when both inputs are
         triangle partitions, only the four rules that can fire are evaluated
         (``_four_rules``): the same strengths as the full table, whose other cells
         are 0.
@@ -499,7 +500,8 @@ class FuzzySystem:
         x1 = ops.clip(x_first, -1.0, 1.0)
         x2 = ops.clip(x_second, -1.0, 1.0)
         rules = inference.rules
-        four = inference.peaks[0] is not None and inference.peaks[1] is not None
+        four = (ops.name == "numpy" and inference.peaks[0] is not None
+                and inference.peaks[1] is not None)
         if four:
             w, consequent = self._four_rules(x1, x2, rules, *inference.peaks)
         else:

@@ -103,9 +103,12 @@ class LoopController:
 
         ``params`` maps every name in ``parameter_names`` to a number or a ``(K,)``
         array on NumPy, or to a number or a scalar expression (``casadi.SX``) on
-        CasADi; without ``ops`` the backend is CasADi when some value is a CasADi
-        object. On NumPy the loops of one fuzzy bank also get one inference for their
-        stacked rows, one block of rows per loop, under ``#bank<b>``.
+        CasADi; each loop derives its values on the backend of its parameters
+        (CasADi when some value is a CasADi object, which works for either backend's
+        ``step`` when every value is a number). On the NumPy backend (``ops``, by
+        default the parameters' one) the loops of one fuzzy bank also get one
+        inference for their stacked rows, one block of rows per loop, under
+        ``#bank<b>``.
 
         Raises
         ------
@@ -115,7 +118,7 @@ class LoopController:
         ops = backend_of(params.values()) if ops is None else ops
         out = dict(params)
         for loop in self.loops:
-            out.update(loop.prepare(params, ops))
+            out.update(loop.prepare(params))
         for b, bank in enumerate(self.fuzzy_banks if ops.name == "numpy" else ()):
             rows = max(np.size(v) for v in params.values())
             out[f"#bank{b}"] = _stack_bank([self.loops[j] for j in bank], out, rows)

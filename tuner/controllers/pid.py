@@ -56,7 +56,7 @@ class PIDLoop:
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(f"{self.name}.{g}" for g in ("kp", "ki", "kd"))
 
-    def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
+    def prepare(self, params: dict[str, Any]) -> dict[str, Any]:
         """Nothing to derive: a PID uses its gains as they are."""
         return {}
 
