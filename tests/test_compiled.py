@@ -79,7 +79,8 @@ def test_backend_choice_and_its_errors(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(["validate", str(fuzzy)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["error: simulation.backend: 'compiled' needs every loop on the CasADi "
-                   "backend; fuzzy loops are not"]
+                   "backend; fuzzy loops with tuned rule consequents, bisector or "
+                   "mean-of-maximum are not"]
     problem = build(spec_module.load(_spec_with(tmp_path, CONFIG, "numpy")))
     assert problem.simulator is simulate
     problem = build(spec_module.load(_spec_with(tmp_path, CONFIG, "auto")))

@@ -190,7 +190,7 @@ def test_a_jordan_block_on_the_unit_circle_counts_as_growing() -> None:
     jordan = np.array([[1.0, 0.01], [0.0, 1.0]])      # a double integrator, sampled
     held = np.eye(2)                                   # two states that just hold
     for jac, grows in ((jordan, True), (held, False)):
-        eig = np.linalg.eigvals(jac)
-        poles = Poles(eig, 0.01, ("a", "b"), _defective(jac, eig))
+        eig, vectors = np.linalg.eig(jac)
+        poles = Poles(eig, 0.01, ("a", "b"), _defective(eig, vectors))
         assert poles.stable != grows
         assert poles.verdict == ("unstable" if grows else "marginal")

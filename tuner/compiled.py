@@ -234,7 +234,8 @@ def obstacle(plant: Any, controller: Any) -> str | None:
     if not compiler_available():
         return "'compiled' needs a C compiler (cc) on the PATH"
     if not controller.symbolic:
-        return "'compiled' needs every loop on the CasADi backend; fuzzy loops are not"
+        return ("'compiled' needs every loop on the CasADi backend; fuzzy loops with tuned "
+                "rule consequents, bisector or mean-of-maximum are not")
     if has_outputs(plant) or type(plant).__module__.split(".")[0] != "plants":
         return ("'compiled' runs the shipped plants whose outputs are their states and "
                 "whose failure is their state_limits; this plant runs on numpy")

@@ -323,21 +323,24 @@ def closed_loop_poles(problem: Problem, values: dict[str, float], x: np.ndarray,
     eig, vectors = eig[order], vectors[:, order]
     names = tuple(plant.state_names) + _controller_state_names(problem)
     states = tuple(names[int(np.argmax(np.abs(vectors[:, i])))] for i in range(eig.size))
-    return Poles(eig, problem.controller.dt, states, _defective(jac, eig))
+    return Poles(eig, problem.controller.dt, states, _defective(eig, vectors))
 
 
-def _defective(jac: np.ndarray, eig: np.ndarray) -> tuple[bool, ...]:
-    """For each eigenvalue on the unit circle: geometric below algebraic multiplicity?"""
-    scale = max(1.0, float(np.linalg.norm(jac, 2)))
+def _defective(eig: np.ndarray, vectors: np.ndarray) -> tuple[bool, ...]:
+    """For each eigenvalue on the unit circle: does its cluster lack independent eigenvectors?
+
+    A cluster of eigenvalues within ``10 * UNIT_CIRCLE`` of each other is defective
+    (a Jordan block: the mode grows like k^j) when its unit eigenvectors are nearly
+    parallel, i.e. their matrix has a singular value below 1e-6.
+    """
     out = []
     for value in eig:
         if abs(abs(value) - 1.0) > UNIT_CIRCLE:
             out.append(False)
             continue
-        algebraic = int(np.sum(np.abs(eig - value) <= 10 * UNIT_CIRCLE))
-        sigma = np.linalg.svd(jac - value * np.eye(jac.shape[0]), compute_uv=False)
-        geometric = int(np.sum(sigma <= 10 * UNIT_CIRCLE * scale))
-        out.append(geometric < algebraic)
+        cluster = vectors[:, np.abs(eig - value) <= 10 * UNIT_CIRCLE]
+        cluster = cluster / np.linalg.norm(cluster, axis=0)
+        out.append(bool(np.linalg.svd(cluster, compute_uv=False).min() < 1e-6))
     return tuple(out)
 
 

@@ -251,7 +251,7 @@ def memberships(comparison: Comparison, loop: str) -> bytes:
                 peaks = z
             else:
                 params = tuple(np.array(row) for row in v["parameters"])
-                mu = membership(v["shape"], x, params, np.array(v["open_left"]),
+                mu = membership(v["shape"], x[:, None], params, np.array(v["open_left"]),
                                 np.array(v["open_right"]))
                 lines = ax.plot(x, mu, **style)
                 lines[0].set_label(label)
