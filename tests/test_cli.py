@@ -173,14 +173,20 @@ def test_check_declares_the_papers_scenario_infeasible() -> None:
 
 
 @pytest.mark.slow
-def test_main_job_meets_every_constraint(tmp_path: Path) -> None:
+def test_main_job_meets_every_constraint_and_says_it_drifts(tmp_path: Path) -> None:
+    # Every constraint is met, but the position integral that the x rise time needs
+    # leaves a slow growing mode: tune says so and exits 1 ("not reported as tuned").
     result = run_cli("tune", str(CONFIG), "--out", str(tmp_path), "--quiet")
-    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "meets every constraint but is NOT stable on the linearisation" in result.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     paper, tuned = summary["controllers"]
     assert paper["fell"] and not tuned["fell"]
     assert all(c["pass"] for c in tuned["constraints"])
-    assert summary["wall_time_s"] < 60
+    assert summary["stability"]["stable"] is False
+    assert "growing: position" in summary["stability"]["lines"][0]
+    assert summary["first_feasible"]["simulations"] <= summary["nfev"]
+    assert summary["wall_time_s"] < 30
 
 
 def test_interrupted_tune_keeps_its_best_result(tmp_path: Path) -> None:

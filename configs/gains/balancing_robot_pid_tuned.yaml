@@ -1,4 +1,7 @@
 # Tuned by `tuner tune configs/balancing_robot_pid.yaml` (cmaes, seed 1, 3000 simulations); shipped so other reports can compare against it.
+# It meets all 16 constraints but is not stable on the linearisation: the positive
+# position integral leaves a slow growing mode (s = +0.029/s; `tuner linearise
+# configs/balancing_robot_pid.yaml --gains configs/gains/balancing_robot_pid_tuned.yaml`).
 # Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;
 # mix.<input>.<loop> is the weight of a loop's output in a plant input.
 gains:
