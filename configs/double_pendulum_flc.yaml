@@ -217,3 +217,12 @@ compare:
   - spec: double_pendulum_pdpid.yaml
     gains: gains/double_pendulum_pdpid_tuned.yaml
     label: tuned PD-PID
+
+# Checked after the run on the linearisation, beside the nominal plant: payload 60 and
+# 100 kg, and its centre of gravity 0.1 m lower or 0.15 m higher on link 2.
+stability:
+  variations:
+    - {mp: 60}
+    - {mp: 100}
+    - {c: 0.1}
+    - {c: 0.35}

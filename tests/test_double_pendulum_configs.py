@@ -24,8 +24,12 @@ def test_config_tunes_to_meet_its_spec(tmp_path: Path, name: str) -> None:
     out = tmp_path / "run"
     status = main(["tune", str(CONFIGS / f"{name}.yaml"), "--out", str(out), "--skip-check",
                    "--quiet"])
-    assert status == 0
     summary = json.loads((out / "summary.json").read_text())
+    # Stable on the nominal plant, but not with the payload's CG 0.1 m lower: tune says so.
+    stability = summary["stability"]
+    assert stability["stable"] is False and status == 1
+    assert stability["lines"][0].startswith("nominal: marginal")
+    assert any(line.startswith("c = 0.1: unstable") for line in stability["lines"])
     baseline, *_, tuned = summary["controllers"]
     assert tuned["feasible"] and not tuned["fell"]
     assert all(c["pass"] for c in tuned["constraints"])

@@ -513,20 +513,24 @@ class StabilityCheck:
     ----------
     variants
         ``(parameters, poles)`` pairs; the first is the nominal plant (``{}``).
+    undetermined
+        ``(parameters, reason)`` of the variations whose closed loop has no fixed point
+        near the operating point (their stability is not known).
     """
 
     variants: tuple[tuple[dict[str, float], Poles], ...]
+    undetermined: tuple[tuple[dict[str, float], str], ...] = ()
 
     @property
     def stable(self) -> bool:
-        """No mode grows on any variant."""
+        """No mode grows on any variant whose poles are known."""
         return all(poles.stable for _, poles in self.variants)
 
     def lines(self) -> list[str]:
         """One line per variant: verdict, largest |z|, and the modes that are not decaying."""
         out = []
         for params, poles in self.variants:
-            name = ", ".join(f"{k} = {v:g}" for k, v in params.items()) or "nominal"
+            name = _variant_name(params)
             line = f"{name}: {poles.verdict}, max |z| = {poles.radius:.6f}"
             if poles.unstable.any():
                 line += "; growing: " + poles.describe(poles.unstable)
@@ -534,7 +538,13 @@ class StabilityCheck:
                 line += "; holding (on the unit circle): " + poles.describe(
                     poles.marginal & ~poles.unstable)
             out.append(line)
+        out += [f"{_variant_name(params)}: not determined: {reason}"
+                for params, reason in self.undetermined]
         return out
+
+
+def _variant_name(params: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in params.items()) or "nominal"
 
 
 def variations_of(problem: Problem) -> list[dict[str, float]]:
@@ -565,8 +575,13 @@ def check_stability(problem: Problem, values: dict[str, float],
     """
     x = operating_state(problem) if x is None else x
     variations = variations_of(problem) if variations is None else variations
-    variants = []
+    variants, undetermined = [], []
     for params in [{}] + [dict(v) for v in variations]:
         plant = dataclasses.replace(problem.plant, **params)
-        variants.append((params, closed_loop_poles(problem, values, x, plant)))
-    return StabilityCheck(tuple(variants))
+        try:
+            variants.append((params, closed_loop_poles(problem, values, x, plant)))
+        except SpecError as exc:
+            if not params:
+                raise  # the nominal plant must have its operating point
+            undetermined.append((params, exc.message))
+    return StabilityCheck(tuple(variants), tuple(undetermined))
