@@ -185,7 +185,7 @@ def test_main_job_meets_every_constraint_and_says_it_drifts(tmp_path: Path) -> N
     assert all(c["pass"] for c in tuned["constraints"])
     assert summary["stability"]["stable"] is False
     assert "growing: position" in summary["stability"]["lines"][0]
-    assert summary["first_feasible"]["simulations"] <= summary["nfev"]
+    assert summary["first_feasible"] is None  # the search's screen never saw it feasible
     assert summary["wall_time_s"] < 30
 
 

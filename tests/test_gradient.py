@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import numpy as np
@@ -130,6 +132,9 @@ def test_non_smooth_fuzzy_loops_are_a_one_line_error(optimiser: str, tmp_path: P
 @pytest.mark.slow
 def test_ipopt_tunes_smooth_flc_gains_and_sets() -> None:
     problem = build(spec_module.load(FLC))
+    # the time-domain loss only: the stability screen has its own tests
+    problem = dataclasses.replace(problem, spec=dataclasses.replace(
+        problem.spec, stability=dataclasses.replace(problem.spec.stability, search=False)))
     start = problem.space.start()
     result = get_optimiser("ipopt")(problem.loss, problem.space.dim, 1500,
                                     np.random.default_rng(0), x0=start, problem=problem)

@@ -37,6 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from tuner.controllers.pid import PIDLoop
+from plants.contract import has_outputs
 from tuner.errors import SpecError
 from tuner.ops import casadi_ops
 from tuner.problem import Problem
@@ -321,7 +322,8 @@ def closed_loop_poles(problem: Problem, values: dict[str, float], x: np.ndarray,
     eig, vectors = np.linalg.eig(jac)
     order = np.argsort(-np.abs(eig), kind="stable")
     eig, vectors = eig[order], vectors[:, order]
-    names = tuple(plant.state_names) + _controller_state_names(problem)
+    held = tuple(f"{a} (held)" for a in plant.input_names) if has_outputs(plant) else ()
+    names = tuple(plant.state_names) + _controller_state_names(problem) + held
     states = tuple(names[int(np.argmax(np.abs(vectors[:, i])))] for i in range(eig.size))
     return Poles(eig, problem.controller.dt, states, _defective(eig, vectors))
 
