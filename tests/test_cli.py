@@ -56,6 +56,12 @@ def test_tune_writes_every_record_and_gains_load_in_evaluate(tmp_path: Path) -> 
         if c["value"] is not None:
             assert c["margin"] == pytest.approx(c["bound"] - c["value"])
     assert summary["seed"] == 1 and "numpy" in summary["versions"]
+    # the LQR optimum bounds the quadratic cost of the tuned loop from below
+    assert any("ratio" in ratio for ratio in summary["lqr"].values())
+    for ratio in summary["lqr"].values():
+        if "ratio" in ratio:
+            assert ratio["ratio"] == pytest.approx(ratio["cost"] / ratio["lqr_bound"])
+            assert ratio["ratio"] > 1
     report = (out / "report.md").read_text()
     assert "paper (Ziegler-Nichols)" in report and "| Overshoot (%) |" in report
     traces = sorted(p.name for p in (out / "traces").iterdir())

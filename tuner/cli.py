@@ -126,6 +126,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from tuner.checkpoint import sigterm_as_interrupt
     from tuner.executors import open_executor, override
     from tuner.outcome import evaluate_outcome
+    from tuner.baselines.lqr import cost_ratios
     from tuner.stability import stability_record
     from tuner.tune import first_feasible, reference_outcomes, tune, write_records
 
@@ -152,10 +153,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     tuned = evaluate_outcome(problem, found.best, "tuned")
     outcomes = reference_outcomes(problem) + [tuned]
     stability = stability_record(problem, found.best)
+    lqr = cost_ratios(problem, found.best) if problem.spec.baselines.lqr else None
     run = {"run_id": out.name, "optimiser": name, "seed": seed, "budget": budget,
            "nfev": found.result.nfev, "nit": found.result.nit,
            "message": found.result.message, "interrupted": found.interrupted,
-           "stability": stability, **first_feasible(out / "history.jsonl"),
+           "stability": stability, "lqr": lqr, **first_feasible(out / "history.jsonl"),
            "wall_time_s": round(time.perf_counter() - started, 3)}
     write_records(problem, out, outcomes, run, check_lines, found.best,
                   f"tuned by `tuner tune {args.spec or journal.start.source}` ({name}, "

@@ -101,6 +101,18 @@ def report_blocks(comparison: Comparison) -> list[Block]:
                           "1e7 every constraint is met (the loss is the cost); 1e7 to 1e10 "
                           "violates constraints; above 1e10 falls.",
                           functools.partial(plots.convergence, comparison.runs))]
+    for run in comparison.runs:
+        ratios = {name: r for name, r in (run.summary.get("lqr") or {}).items() if "ratio" in r}
+        if ratios:
+            where = f" ({run.name})" if len(comparison.runs) > 1 else ""
+            blocks += [Heading(2, f"Quadratic cost against the LQR bound{where}"),
+                       Paragraph("The tuned controller's quadratic cost (the spec's "
+                                 "`baselines.lqr` weights) over each regulation scenario, "
+                                 "divided by x0ᵀ P x0 of the LQR optimum on the linearisation: "
+                                 "a lower bound for any linear controller."),
+                       Bullets(tuple(f"{name}: cost {r['cost']:.4g}, LQR bound "
+                                     f"{r['lqr_bound']:.4g}, ratio {r['ratio']:.3g}"
+                                     for name, r in ratios.items()))]
     blocks += _fuzzy_blocks(comparison)
     blocks += _gains_table(controllers)
     blocks += [Heading(2, "Run")]
