@@ -151,8 +151,7 @@ def write_fis(loop: FuzzyLoop, values: dict[str, float], name: str) -> str:
     if missing:
         raise ValueError(f"loop {loop.name!r}: no value for {', '.join(missing)}")
     n = loop.name
-    params = {p: np.array([float(values[p])]) for p in loop.parameter_names}
-    derived = loop.prepare(params)
+    parts = loop.one_candidate(values)
     ge, gde, gu = (float(values[f"{n}.{g}"]) for g in ("ge", "gde", "gu"))
     for label, gain in (("ge", ge), ("gde", gde)):
         if not (np.isfinite(gain) and gain > 0):
@@ -165,10 +164,9 @@ def write_fis(loop: FuzzyLoop, values: dict[str, float], name: str) -> str:
     for text in (name,) + system.first.labels + system.second.labels + system.output.labels:
         if "'" in text or "\n" in text:
             raise ValueError(f"{text!r} cannot be quoted in a .fis file")
-    centres = [np.atleast_2d(derived[f"{n}#centres.{var}"])[0] for var in VARIABLES]
-    spreads = [float(values.get(f"{n}.{var}.spread", 0.0)) for var in VARIABLES]
-    rules = np.asarray(derived[f"{n}#table"]).reshape(
-        (-1, system.first.size, system.second.size))[0]
+    centres = [parts["centres"][var] for var in VARIABLES]
+    spreads = [parts["spreads"][var] for var in VARIABLES]
+    rules = parts["table"]
     inputs = []
     for k, (partition, gain) in enumerate(((system.first, ge), (system.second, gde))):
         bound = 1.0 / gain
@@ -176,7 +174,7 @@ def write_fis(loop: FuzzyLoop, values: dict[str, float], name: str) -> str:
         inputs.append(_Variable(_VARIABLE_NAMES[k], (-bound, bound), mfs))
     bound = abs(gu)
     if system.kind == "sugeno":
-        z = np.atleast_2d(derived[f"{n}#singletons"])[0]
+        z = parts["singletons"]
         mfs = tuple((label, "constant", (gu * float(v),))
                     for label, v in zip(system.output.labels, z))
         order = np.arange(system.output.size)

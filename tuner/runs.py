@@ -118,24 +118,19 @@ def fuzzy_records(problem: Problem, values: dict[str, float]) -> dict[str, Any]:
         if not isinstance(loop, FuzzyLoop):
             continue
         n, system = loop.name, loop.system
-        params = {p: np.array([float(values[p])]) for p in loop.parameter_names}
-        derived = loop.prepare(params)
+        parts = loop.one_candidate(values)
         variables = {}
         for var, partition in zip(VARIABLES, (system.first, system.second, system.output)):
             if var == "out" and system.kind == "sugeno":
-                z = np.atleast_2d(derived[f"{n}#singletons"])[0]
                 variables[var] = {"shape": "singleton", "labels": list(partition.labels),
-                                  "parameters": [z.tolist()]}
+                                  "parameters": [parts["singletons"].tolist()]}
                 continue
-            centres = derived[f"{n}#centres.{var}"]
-            centres = None if centres is None else np.atleast_2d(centres)[0]
-            shape = partition.parameters(centres, float(values.get(f"{n}.{var}.spread", 0.0)))
+            shape = partition.parameters(parts["centres"][var], parts["spreads"][var])
             variables[var] = {"shape": partition.shape, "labels": list(partition.labels),
                               "parameters": [np.asarray(row).tolist() for row in shape],
                               "open_left": partition.open_left.tolist(),
                               "open_right": partition.open_right.tolist()}
-        table = np.asarray(derived[f"{n}#table"]).reshape(
-            (-1, system.first.size, system.second.size))[0]
+        table = parts["table"]
         out[n] = {"variables": variables, "rules": table.tolist(),
                   "tuned_rules": [list(cell) for cell in loop.structure.tuned_rules]}
     return plain(out)

@@ -164,6 +164,24 @@ class FuzzyLoop:
         e = r - y
         return [e] if self.mode == "pd" else [0.0 * e, e]
 
+    def one_candidate(self, values: dict[str, float]) -> dict[str, Any]:
+        """The fuzzy part of one candidate (``values``: parameters by full name).
+
+        Returns ``centres`` (per variable, ``(n,)`` or None for an explicit
+        partition), ``spreads`` (per variable), ``table`` (``(n_e, n_de)`` consequent
+        indices, -1 for no rule) and ``singletons`` (``(n_out,)``, Sugeno, else None).
+        """
+        derived = self.prepare({p: np.array([float(values[p])]) for p in self.parameter_names})
+        n, system = self.name, self.system
+        centres = {var: None if derived[f"{n}#centres.{var}"] is None
+                   else np.atleast_2d(derived[f"{n}#centres.{var}"])[0] for var in VARIABLES}
+        singletons = derived.get(f"{n}#singletons")
+        return {"centres": centres,
+                "spreads": {var: float(values.get(f"{n}.{var}.spread", 0.0)) for var in VARIABLES},
+                "table": np.asarray(derived[f"{n}#table"]).reshape(
+                    (-1, system.first.size, system.second.size))[0],
+                "singletons": None if singletons is None else np.atleast_2d(singletons)[0]}
+
     def prepare(self, params: dict[str, Any], ops: Ops | None = None) -> dict[str, Any]:
         """Derived values computed once per simulation: centres, rule table, singletons.
 
