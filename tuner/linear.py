@@ -8,6 +8,8 @@
   ``tuner.rollout.closed_loop`` (plant RK4 between samples, the discrete controller
   as it runs) at the closed loop's fixed point: the exact linearisation of the
   sampled-data loop, stable iff every eigenvalue ``z`` lies inside the unit circle.
+  An integral state that never feeds back (``ki = 0``) is left out of the fixed
+  point: it may integrate a steady error and drift (``tuner.fixed_point``).
   Each mode is also given as ``s = log(z) / dt`` (1/s) and named by the state that
   dominates its eigenvector.
 - **Loop margins.** The plant discretised with a zero-order hold at the
@@ -39,9 +41,9 @@ import numpy as np
 from tuner.controllers.pid import PIDLoop
 from plants.contract import has_outputs
 from tuner.errors import SpecError
+from tuner.fixed_point import NEWTON_STEPS, RESIDUAL, sampled_loop
 from tuner.ops import casadi_ops
 from tuner.problem import Problem
-from tuner.rollout import closed_loop
 
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
@@ -51,8 +53,6 @@ __all__ = [
 
 #: Distance from the unit circle within which a mode counts as marginal.
 UNIT_CIRCLE = 1e-6
-_NEWTON_STEPS = 50
-_RESIDUAL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -110,10 +110,10 @@ def _gauss_newton(residual: Any, v: np.ndarray) -> tuple[np.ndarray, float]:
     directions the residual does not see (a family of equilibria).
     """
     norm = np.inf
-    for _ in range(_NEWTON_STEPS):
+    for _ in range(NEWTON_STEPS):
         r, jac = residual(v)
         norm = float(np.linalg.norm(r))
-        if norm <= _RESIDUAL:
+        if norm <= RESIDUAL:
             break
         v = v + np.linalg.lstsq(jac, -r, rcond=None)[0]
     return v, norm
@@ -161,7 +161,7 @@ def equilibrium(plant: Any, x: np.ndarray, free: Sequence[int] = (),
         return value.ravel(), np.hstack([fx[:, free], fu])
 
     v, norm = _gauss_newton(residual, np.concatenate([x[free], np.zeros(m)]))
-    if norm > _RESIDUAL:
+    if norm > RESIDUAL:
         raise SpecError(where, f"no input holds this state at rest (|dx/dt| = {norm:.3g} "
                                "at the best input); give an equilibrium state")
     return split(v)
@@ -221,12 +221,17 @@ class Poles:
         controller states as ``<loop>[i]``).
     defective
         Whether each mode on the unit circle belongs to a Jordan block.
+    drifting
+        ``(state, rate)`` of the controller states that never feed back and
+        integrate a non-zero steady error (``tuner.fixed_point``): rate in state
+        units per second. Each holds a mode at ``z = 1`` and is no instability.
     """
 
     z: np.ndarray
     dt: float
     states: tuple[str, ...]
     defective: tuple[bool, ...]
+    drifting: tuple[tuple[str, float], ...] = ()
 
     @property
     def s(self) -> np.ndarray:
@@ -296,36 +301,23 @@ def closed_loop_poles(problem: Problem, values: dict[str, float], x: np.ndarray,
     plant
         The plant (default: the problem's), e.g. a parameter variant.
     """
-    import casadi as ca
-
     plant = problem.plant if plant is None else plant
     x, _ = equilibrium(plant, x)
-    loop = closed_loop(problem, plant)
-    p = np.array([values[name] for name in loop.names])
-    r = x[problem.measured]
-    substeps = problem.schedule.disturbances.shape[1]
-    d = np.zeros((len(plant.disturbance_names), substeps))
-    z0 = np.array(loop.initial(x, p, r)).ravel()
-    z = ca.SX.sym("z", z0.size)
-    z_next = loop.sample(z, p, r, d)[0]
-    step = ca.Function("step", [z], [z_next, ca.jacobian(z_next, z)])
-
-    def residual(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        value, jac = (np.array(a) for a in step(v))
-        return value.ravel() - v, jac - np.eye(v.size)
-
-    fixed, norm = _gauss_newton(residual, z0)
-    if norm > _RESIDUAL:
+    sampled = sampled_loop(problem, values, plant, (), x)
+    found = sampled.fixed_points(np.zeros((0, 1)), np.zeros((0, 1)))
+    if not found.found[0]:
         raise SpecError("operating point", f"the closed loop has no equilibrium near it "
-                                           f"(|z_next - z| = {norm:.3g})")
-    jac = np.array(step(fixed)[1])
-    eig, vectors = np.linalg.eig(jac)
+                                           f"(|z_next - z| = {found.residual[0]:.3g})")
+    eig, vectors = np.linalg.eig(found.jacobian[0])
     order = np.argsort(-np.abs(eig), kind="stable")
     eig, vectors = eig[order], vectors[:, order]
     held = tuple(f"{a} (held)" for a in plant.input_names) if has_outputs(plant) else ()
     names = tuple(plant.state_names) + _controller_state_names(problem) + held
     states = tuple(names[int(np.argmax(np.abs(vectors[:, i])))] for i in range(eig.size))
-    return Poles(eig, problem.controller.dt, states, _defective(eig, vectors))
+    drift = found.drift[0]
+    drifting = tuple((names[j], float(drift[j])) for j in np.flatnonzero(
+        np.abs(drift) * sampled.dt > RESIDUAL))
+    return Poles(eig, problem.controller.dt, states, _defective(eig, vectors), drifting)
 
 
 def _defective(eig: np.ndarray, vectors: np.ndarray) -> tuple[bool, ...]:
@@ -539,6 +531,9 @@ class StabilityCheck:
             if (poles.marginal & ~poles.unstable).any():
                 line += "; holding (on the unit circle): " + poles.describe(
                     poles.marginal & ~poles.unstable)
+            if poles.drifting:
+                line += "; not fed back, integrating a steady error: " + ", ".join(
+                    f"{state} ({rate:.3g}/s)" for state, rate in poles.drifting)
             out.append(line)
         out += [f"{_variant_name(params)}: not determined: {reason}"
                 for params, reason in self.undetermined]

@@ -1,36 +1,41 @@
 """Linear stability of a batch of candidates: the spectral radius of the sampled closed loop.
 
 A time-domain scenario of 10 s cannot see a mode that grows by 3 % a second; the
-linearisation can. At the operating point (every state 0, with the input that
-holds it at rest, ``tuner.linear.equilibrium``) the Jacobian of one closed-loop
-sample (``tuner.rollout``) has its eigenvalues inside the unit circle exactly when
-the sampled-data loop is stable. ``Screen`` evaluates that Jacobian for K
-candidates in one mapped CasADi call and returns each one's spectral radius, so
-the search can treat an unstable candidate as infeasible. The full verdict after a
-run, which also classifies modes on the unit circle (an uncontrolled heading holds
-its value), is ``tuner.linear.check_stability``.
+linearisation can. At the closed loop's fixed point near the operating point
+(every state 0, with the input that holds it at rest, ``tuner.linear.equilibrium``)
+the Jacobian of one closed-loop sample (``tuner.rollout``) has its eigenvalues
+inside the unit circle exactly when the sampled-data loop is stable. ``Screen``
+finds that fixed point and Jacobian for K candidates on the nominal plant and on
+every checked variation (the scenarios' overrides and ``stability.variations``) in
+mapped CasADi calls (``tuner.fixed_point``), and returns each candidate's worst
+spectral radius, so the search treats a candidate unstable on any of those plants
+as infeasible. The full verdict after a run, which also classifies modes on the
+unit circle (an uncontrolled heading holds its value; an integral with ``ki = 0``
+may drift), is ``tuner.linear.check_stability``.
 
 Spec::
 
     stability:
       search: true              # screen candidates during the search (default true)
-      variations:               # plant parameter sets checked after the run, beside
+      variations:               # plant parameter sets screened and checked beside
         - {mp: 60}              # the nominal plant and the scenarios' overrides
         - {mp: 100}
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from tuner.errors import SpecError
+from tuner.fixed_point import SampledLoop, sampled_loop
 from tuner.reader import Node
 
-__all__ = ["StabilitySpec", "Screen", "read_stability", "screen", "stability_record",
-           "UNSTABLE_TOLERANCE"]
+__all__ = ["StabilitySpec", "Screen", "read_stability", "screen", "checked_variations",
+           "stability_record", "UNSTABLE_TOLERANCE"]
 
 #: A radius above 1 + this is a growing mode (an uncontrolled integrator sits at 1).
 UNSTABLE_TOLERANCE = 1e-7
@@ -63,62 +68,82 @@ def read_stability(node: Node, plant: Any) -> StabilitySpec:
 
 @dataclass(frozen=True)
 class Screen:
-    """Spectral radii of the sampled closed loop at one operating point, for a batch.
+    """Spectral radii of the sampled closed loop over the checked plants, for a batch.
 
     Attributes
     ----------
-    initial
-        CasADi ``(p) -> z0``: the closed-loop state at the operating point.
-    jacobian
-        CasADi ``(z, p) -> dz_next/dz``.
-    names
-        Controller parameter names, in the order of ``p``.
+    loop
+        The sampled loop with the tunable parameters free and the varied plant
+        parameters as ``q`` (``tuner.fixed_point``).
+    plants
+        ``(len(loop.plant_names), V)`` plant parameters of each checked plant, the
+        nominal one first.
     """
 
-    initial: Any
-    jacobian: Any
-    names: tuple[str, ...]
+    loop: SampledLoop
+    plants: np.ndarray
+
+    def variant_radii(self, values: dict[str, Any]) -> np.ndarray:
+        """``(V, K)`` spectral radius of each candidate on each plant (``inf``: no fixed point).
+
+        ``values``: parameter name -> scalar or ``(K,)``; the radius is taken at
+        the closed loop's fixed point on that plant, found by batched Newton steps.
+        """
+        k = max(np.size(v) for v in values.values())
+        v = self.plants.shape[1]
+        p = np.stack([np.broadcast_to(np.asarray(values[n], dtype=float), (k,))
+                      for n in self.loop.names]) if self.loop.names else np.zeros((0, k))
+        found = self.loop.fixed_points(np.tile(p, (1, v)), np.repeat(self.plants, k, axis=1))
+        radius = np.full(v * k, np.inf)
+        with np.errstate(all="ignore"):
+            ok = found.found & np.all(np.isfinite(found.jacobian), axis=(1, 2))
+            if ok.any():
+                radius[ok] = np.abs(np.linalg.eigvals(found.jacobian[ok])).max(axis=1)
+        return radius.reshape(v, k)
 
     def radii(self, values: dict[str, Any]) -> np.ndarray:
-        """``(K,)`` spectral radius of each candidate (``values``: name -> scalar or ``(K,)``)."""
-        k = max(np.size(v) for v in values.values())
-        p = np.stack([np.broadcast_to(np.asarray(values[n], dtype=float), (k,))
-                      for n in self.names])
-        z0 = np.array(self.initial.map(k)(p))
-        nz = z0.shape[0]
-        jac = np.array(self.jacobian.map(k)(z0, p)).reshape(nz, k, nz).transpose(1, 0, 2)
-        with np.errstate(all="ignore"):
-            finite = np.all(np.isfinite(jac), axis=(1, 2))
-            radius = np.full(k, np.inf)
-            if finite.any():
-                radius[finite] = np.abs(np.linalg.eigvals(jac[finite])).max(axis=1)
-        return radius
+        """``(K,)`` worst spectral radius of each candidate over the checked plants."""
+        return self.variant_radii(values).max(axis=0)
+
+
+def checked_variations(problem: Any) -> list[dict[str, float]]:
+    """The plant variations checked beside the nominal plant: the scenarios'
+    overrides, then the spec's ``stability.variations``."""
+    from tuner.linear import variations_of
+
+    variations = variations_of(problem)
+    return variations + [v for v in problem.spec.stability.variations if v not in variations]
 
 
 def screen(problem: Any) -> Screen | None:
-    """The Screen of ``problem`` at its operating point, or None when the loop has no
-    CasADi form (fuzzy loops) or the plant cannot be held at rest there."""
-    import casadi as ca
+    """The Screen of ``problem`` at its operating point (every state 0) over the nominal
+    plant and ``checked_variations``, or None when the loop has no CasADi form
+    (fuzzy loops) or the nominal plant cannot be held at rest there.
 
+    A variation whose plant cannot be held there is left to the check after the run.
+    """
     from tuner.linear import equilibrium, operating_state
-    from tuner.rollout import closed_loop
 
     if not problem.controller.symbolic:
         return None
+    x = operating_state(problem)
     try:
-        x, _ = equilibrium(problem.plant, operating_state(problem))
+        equilibrium(problem.plant, x)
     except SpecError:
         return None
-    loop = closed_loop(problem)
-    substeps = problem.schedule.disturbances.shape[1]
-    d = np.zeros((len(problem.plant.disturbance_names), substeps))
-    p = ca.SX.sym("p", len(loop.names))
-    r = x[problem.measured]
-    z0 = loop.initial(x, p, r)
-    z = ca.SX.sym("z", z0.shape[0])
-    z_next = loop.sample(z, p, r, d)[0]
-    return Screen(ca.Function("z0", [p], [z0]),
-                  ca.Function("jacobian", [z, p], [ca.jacobian(z_next, z)]), loop.names)
+    plants = [problem.plant]
+    for params in checked_variations(problem):
+        variant = dataclasses.replace(problem.plant, **params)
+        try:
+            equilibrium(variant, x)
+        except SpecError:
+            continue
+        plants.append(variant)
+    varied = sorted({name for params in checked_variations(problem) for name in params})
+    fixed = {n: v for n, v in problem.values.items() if n not in problem.space.names}
+    loop = sampled_loop(problem, fixed, problem.plant, varied, x)
+    return Screen(loop, np.array([[getattr(plant, n) for plant in plants] for n in varied],
+                                 dtype=float).reshape(len(varied), len(plants)))
 
 
 def stability_record(problem: Any, values: dict[str, float]) -> dict[str, Any]:
@@ -128,14 +153,12 @@ def stability_record(problem: Any, values: dict[str, float]) -> dict[str, Any]:
     ``stable`` is None (with the reason as the only line) when the closed loop
     cannot be linearised: fuzzy loops without a CasADi form, or no equilibrium.
     """
-    from tuner.linear import check_stability, variations_of
+    from tuner.linear import check_stability
 
     if not problem.controller.symbolic:
         return {"stable": None, "lines": ["not checked: the fuzzy loops have no CasADi form"]}
-    variations = variations_of(problem)
-    variations += [v for v in problem.spec.stability.variations if v not in variations]
     try:
-        check = check_stability(problem, values, variations)
+        check = check_stability(problem, values, checked_variations(problem))
     except SpecError as exc:
         return {"stable": None, "lines": [f"not checked: {exc}"]}
     return {"stable": check.stable, "lines": check.lines()}
