@@ -168,9 +168,12 @@ compare:
     gains: gains/double_pendulum_flc_tuned.yaml
     label: tuned FLC
 
-# Checked after the run on the linearisation, beside the nominal plant: payload 60 and
-# 100 kg, and its centre of gravity 0.1 m lower or 0.15 m higher on link 2.
+# Linear stability, screened in the search and checked after the run, beside the nominal
+# plant: payload 60 and 100 kg, and its centre of gravity 0.1 m lower or 0.15 m higher on
+# link 2. Linearised at the nominal stroke Q = 0.2 m that every scenario holds (every
+# state 0 would put the payload on its lower end stop, where the plant counts as failed).
 stability:
+  state: {Q: 0.2}
   variations:
     - {mp: 60}
     - {mp: 100}

@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tuner import spec as spec_module
-from tuner.linear import check_stability
+from tuner.linear import check_stability, closed_loop_system, linearise, operating_state
 from tuner.problem import build
-from tuner.stability import UNSTABLE_TOLERANCE, stability_record
+from tuner.stability import UNSTABLE_TOLERANCE, checked_variations, stability_record
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
@@ -48,3 +49,56 @@ def test_an_unstable_feasible_candidate_scores_as_infeasible() -> None:
     assert record["stable"] is False and "growing: position" in record["lines"][0]
     screened = problem._screened(values, unscreened)
     assert screened[0] >= 1e7
+
+
+def _loop_poles(problem, values):
+    """python-control's poles of the linear PID loop (the independent oracle)."""
+    x = operating_state(problem)
+    return closed_loop_system(problem, values, linearise(problem, x)).poles()
+
+
+def test_an_integral_that_never_feeds_back_drifts_without_making_the_loop_unstable(
+        third_order) -> None:
+    # a PD (ki = 0) cannot cancel a constant load: y settles at -g l / (1 + g kp) and the
+    # unused integral ramps at the steady error e = g l / (1 + g kp), read by nothing
+    kp, load = 2.0, 0.5
+    problem = build(spec_module.load(third_order(kp=kp, kd=0.5, derivative_filter=0.05)))
+    values = dict(problem.values)
+    check = check_stability(problem, values, [{"load": load}])
+    assert not check.undetermined
+    (_, nominal), (_, loaded) = check.variants
+    assert nominal.verdict == loaded.verdict == "marginal" and check.stable
+    assert loaded.drifting == (("out[0]", pytest.approx(load / (1 + kp))),)
+    assert nominal.drifting == ()
+    # the load does not change a linear loop's poles: python-control's (which drops the
+    # unread integrator), plus z = 1 for that integrator; z = 0 is the derivative input
+    # the rollout holds
+    oracle = np.append(_loop_poles(problem, values), 1.0)
+    for poles in (nominal, loaded):
+        nonzero = poles.z[np.abs(poles.z) > 1e-9]
+        np.testing.assert_allclose(np.sort(np.abs(nonzero)), np.sort(np.abs(oracle)),
+                                   atol=1e-6)
+    assert "integrating a steady error: out[0] (0.167/s)" in check.lines()[1]
+
+
+def test_screen_takes_the_worst_radius_over_the_checked_variations(third_order) -> None:
+    # kp gain < Ku = 8 is stable: kp = 3 on gain 2.5 (7.5) is, kp = 4 (10) is not
+    path = third_order(kp={"bounds": [0.5, 6]}, stability={
+        "variations": [{"gain": 1.5}, {"gain": 2.5}, {"load": 0.5}]})
+    problem = build(spec_module.load(path))
+    kps = np.array([1.0, 3.0, 4.0])
+    values = {**{n: np.full(3, v) for n, v in problem.values.items()}, "out.kp": kps}
+    radii = problem.stability_screen.variant_radii(values)
+    assert radii.shape == (4, 3)
+    for k, kp in enumerate(kps):
+        check = check_stability(problem, {**problem.values, "out.kp": kp},
+                                checked_variations(problem))
+        np.testing.assert_allclose(radii[:, k], [poles.radius for _, poles in check.variants],
+                                   atol=1e-9)
+        oracle = _loop_poles(problem, {**problem.values, "out.kp": kp})
+        assert radii[0, k] == pytest.approx(max(1.0, np.abs(oracle).max()), abs=1e-6)
+    worst = problem.stability_screen.radii(values)
+    np.testing.assert_array_equal(worst, radii.max(axis=0))
+    assert worst[1] <= 1 + UNSTABLE_TOLERANCE < worst[2] and radii[0, 2] <= 1 + UNSTABLE_TOLERANCE
+    screened = problem._screened(values, np.zeros(3))
+    assert screened[1] == 0.0 and screened[2] >= 1e7    # unstable on gain 2.5 only

@@ -168,12 +168,26 @@ def equilibrium(plant: Any, x: np.ndarray, free: Sequence[int] = (),
 
 
 def operating_state(problem: Problem, state: dict[str, float] | None = None) -> np.ndarray:
-    """``(n,)`` operating state: ``state`` by name, the other states 0 (state units)."""
+    """``(n,)`` operating state: ``state`` by name over the spec's ``stability.state``,
+    the other states 0 (state units).
+
+    Raises
+    ------
+    SpecError
+        For an unknown state name, or a state the plant counts as failed (an end
+        stop, a fall), where a linearisation would describe no motion it can make.
+    """
+    from tuner.stability import failed_state
+
     names = problem.plant.state_names
     state = state or {}
     for name in state:
         if name not in names:
             raise SpecError("--state", f"unknown state {name!r}; states: {', '.join(names)}")
+    state = {**problem.spec.stability.state, **state}
+    if failed_state(problem.plant, state):
+        raise SpecError("operating point", "the plant counts this state as failed (an end "
+                                           "stop or a fall); set stability.state or --state")
     return np.array([float(state.get(name, 0.0)) for name in names])
 
 
@@ -245,6 +259,13 @@ class Poles:
     def radius(self) -> float:
         """Largest ``|z|``: below 1 is asymptotically stable."""
         return float(np.max(np.abs(self.z)))
+
+    @property
+    def decay_radius(self) -> float:
+        """Largest ``|z|`` of the modes off the unit circle that decay (0 if none): the
+        stability margin the holding modes hide from ``radius``."""
+        decaying = np.abs(self.z)[~self.marginal & ~self.unstable]
+        return float(decaying.max()) if decaying.size else 0.0
 
     @property
     def marginal(self) -> np.ndarray:
@@ -525,7 +546,8 @@ class StabilityCheck:
         out = []
         for params, poles in self.variants:
             name = _variant_name(params)
-            line = f"{name}: {poles.verdict}, max |z| = {poles.radius:.6f}"
+            line = (f"{name}: {poles.verdict}, max |z| = {poles.radius:.6f} (decaying modes "
+                    f"{poles.decay_radius:.6f})")
             if poles.unstable.any():
                 line += "; growing: " + poles.describe(poles.unstable)
             if (poles.marginal & ~poles.unstable).any():

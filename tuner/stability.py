@@ -2,7 +2,8 @@
 
 A time-domain scenario of 10 s cannot see a mode that grows by 3 % a second; the
 linearisation can. At the closed loop's fixed point near the operating point
-(every state 0, with the input that holds it at rest, ``tuner.linear.equilibrium``)
+(``stability.state``, by default every state 0, with the input that holds it at
+rest, ``tuner.linear.equilibrium``)
 the Jacobian of one closed-loop sample (``tuner.rollout``) has its eigenvalues
 inside the unit circle exactly when the sampled-data loop is stable. ``Screen``
 finds that fixed point and Jacobian for K candidates on the nominal plant and on
@@ -17,6 +18,7 @@ Spec::
 
     stability:
       search: true              # screen candidates during the search (default true)
+      state: {Q: 0.2}           # operating state to linearise at (default every state 0)
       variations:               # plant parameter sets screened and checked beside
         - {mp: 60}              # the nominal plant and the scenarios' overrides
         - {mp: 100}
@@ -34,7 +36,8 @@ from tuner.errors import SpecError
 from tuner.fixed_point import SampledLoop, sampled_loop
 from tuner.reader import Node
 
-__all__ = ["StabilitySpec", "Screen", "read_stability", "screen", "checked_variations",
+__all__ = ["StabilitySpec", "Screen", "read_stability", "failed_state", "screen",
+           "checked_variations",
            "stability_record", "UNSTABLE_TOLERANCE"]
 
 #: A radius above 1 + this is a growing mode (an uncontrolled integrator sits at 1).
@@ -43,15 +46,35 @@ UNSTABLE_TOLERANCE = 1e-7
 
 @dataclass(frozen=True)
 class StabilitySpec:
-    """``stability:`` of a spec: screen the search, and which plants to check after it."""
+    """``stability:`` of a spec: screen the search, where to linearise, which plants to check.
+
+    Attributes
+    ----------
+    search
+        Screen the candidates during the search.
+    state
+        Operating state by name (state units; the others 0), e.g. a payload's stroke.
+    variations
+        Plant parameter sets checked beside the nominal plant.
+    """
 
     search: bool
+    state: dict[str, float]
     variations: tuple[dict[str, float], ...]
 
 
 def read_stability(node: Node, plant: Any) -> StabilitySpec:
-    """Read the ``stability:`` section (absent: screen the search, no extra variations)."""
+    """Read the ``stability:`` section (absent: screen the search at every state 0, no
+    extra variations); the operating state must not be one the plant counts as failed."""
     search = node.get("search", True).boolean()
+    state = {}
+    for key, child in node.get("state", {}).items():
+        if key not in plant.state_names:
+            raise SpecError(child.path, "unknown state; states: " + ", ".join(plant.state_names))
+        state[key] = child.number()
+    if state and failed_state(plant, state):
+        raise node.get("state").fail("the plant counts this state as failed (an end stop "
+                                     "or a fall); give a state it operates at")
     variations = []
     numeric = [f for f in plant.__dataclass_fields__ if type(getattr(plant, f)) is float]
     for item in node.get("variations", []).elements():
@@ -63,7 +86,13 @@ def read_stability(node: Node, plant: Any) -> StabilitySpec:
             params[key] = child.number()
         variations.append(params)
     node.done()
-    return StabilitySpec(search, tuple(variations))
+    return StabilitySpec(search, state, tuple(variations))
+
+
+def failed_state(plant: Any, state: dict[str, float]) -> bool:
+    """Whether ``plant.failed`` holds at ``state`` (by name, state units; the others 0)."""
+    x = np.array([[float(state.get(name, 0.0)) for name in plant.state_names]])
+    return bool(np.any(plant.failed(x)))
 
 
 @dataclass(frozen=True)
@@ -116,7 +145,7 @@ def checked_variations(problem: Any) -> list[dict[str, float]]:
 
 
 def screen(problem: Any) -> Screen | None:
-    """The Screen of ``problem`` at its operating point (every state 0) over the nominal
+    """The Screen of ``problem`` at its operating point (``operating_state``) over the nominal
     plant and ``checked_variations``, or None when the loop has no CasADi form
     (fuzzy loops) or the nominal plant cannot be held at rest there.
 
