@@ -8,12 +8,18 @@ falling, and the seed's structure (the baseline) must not.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from tuner import spec as spec_module
 from tuner.cli import main
+from tuner.fixed_point import sampled_loop
+from tuner.linear import check_stability, operating_state
+from tuner.problem import build
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -38,3 +44,29 @@ def test_config_tunes_to_meet_its_spec(tmp_path: Path, name: str) -> None:
     assert "*proposed*" in report
     for scenario in ("tilt", "held1", "held2", "pulse1", "pulse2", "lift", "yaw"):
         assert f"## Scenario `{scenario}`" in report
+
+
+def test_a_lighter_payload_settles_off_its_stroke_while_its_unused_integral_drifts() -> None:
+    # With 60 kg on the fixed 80 kg weight feed-forward, the payload PD (ki = 0) settles
+    # 0.06 m above its reference; the integral nobody reads ramps, so the closed loop has
+    # no fixed point in the full state. The linear check finds the fixed point of the rest
+    # and calls the loop marginal; a 30 s NumPy simulation of the nonlinear loop (an
+    # independent integration) must come to rest on that same point.
+    problem = build(spec_module.load(CONFIGS / "double_pendulum_pdpid.yaml"))
+    values = {**problem.values, **spec_module.read_gains_file(
+        CONFIGS / "gains" / "double_pendulum_pdpid_tuned.yaml", problem.controller.parameter_names)}
+    light = dataclasses.replace(problem.plant, mp=60.0)
+    x = operating_state(problem)
+    poles = check_stability(problem, values, [{"mp": 60.0}], x).variants[1][1]
+    assert poles.verdict == "marginal"
+    (state, rate), = poles.drifting
+    offset = (80.0 - 60.0) * 9.81 / values["payload.kp"]       # weight mismatch / stiffness
+    assert state == "payload[0]" and rate == pytest.approx(-offset, rel=1e-6)
+    rest = sampled_loop(problem, values, light, (), x).fixed_points(
+        np.zeros((0, 1)), np.zeros((0, 1))).z[0, :x.size]
+    long = dataclasses.replace(problem.spec, backend="numpy", scenarios=(dataclasses.replace(
+        problem.spec.scenarios[0], duration=30.0, params={"mp": 60.0}),))
+    trace = build(long).simulate(values)
+    assert np.isinf(trace.failed_at[0])
+    np.testing.assert_allclose(trace.x[0, -1], rest, atol=1e-6)
+    assert rest[problem.plant.state_names.index("Q")] == pytest.approx(0.2 + offset, rel=1e-6)

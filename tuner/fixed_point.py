@@ -106,23 +106,26 @@ class SampledLoop:
             ``(len(plant_names), B)`` plant parameters of each loop (their units).
         """
         b = p.shape[1]
-        step = self.step.map(b)
         z = np.array(self.initial.map(b)(p, q))
         nz = z.shape[0]
         keep = ~self.accumulators
+        value, jac = np.zeros((nz, b)), np.zeros((b, nz, nz))
+        residual = np.full(b, np.inf)
+        todo = np.arange(b)  # the loops evaluated again: those Newton moved
         for iteration in range(NEWTON_STEPS + 1):
-            value, jac = step(z, p, q)
-            value = np.array(value)
-            jac = np.array(jac).reshape(nz, b, nz).transpose(1, 0, 2)
+            got = self.step.map(todo.size)(z[:, todo], p[:, todo], q[:, todo])
+            value[:, todo] = np.array(got[0])
+            jac[todo] = np.array(got[1]).reshape(nz, todo.size, nz).transpose(1, 0, 2)
             with np.errstate(all="ignore"):
-                residual = np.linalg.norm(value[keep], axis=0)
-            moving = ((residual > RESIDUAL) & np.isfinite(residual)
-                      & np.all(np.isfinite(jac), axis=(1, 2)))
-            if iteration == NEWTON_STEPS or not moving.any():
+                residual[todo] = np.linalg.norm(value[keep][:, todo], axis=0)
+            moving = todo[(residual[todo] > RESIDUAL) & np.isfinite(residual[todo])
+                          & np.all(np.isfinite(jac[todo]), axis=(1, 2))]
+            if iteration == NEWTON_STEPS or not moving.size:
                 break
             sub = jac[moving][:, keep][:, :, keep] - np.eye(int(keep.sum()))
             move = -np.einsum("bij,jb->ib", np.linalg.pinv(sub), value[keep][:, moving])
             z[np.ix_(keep, moving)] += move
+            todo = moving
         drift = np.where(self.accumulators[None, :], value.T, 0.0) / self.dt
         return FixedPoints(z.T, jac, np.where(np.isfinite(residual), residual, np.inf), drift)
 
