@@ -10,8 +10,9 @@ description: >
   (mix.TL.theta2, mix.TR.theta2) and has no integral on theta1; the baseline is
   the seed's structure (PD+I on both links, theta2 only into TM) with hand-set
   scaling gains. The search starts from scaling gains equivalent near zero to
-  the tuned PD-PID (configs/gains/double_pendulum_pdpid_tuned.yaml; kp = 0.69 gu
-  ge, kd = 0.69 gu gde, gi = ki, where 0.69 is the slope of this fuzzy surface at
+  an earlier tuned PD-PID (theta2.ki = -325.4, mixing -17.24 and -27.65; the one
+  shipped now was re-tuned with the stability screen over the variations) with kp
+  = 0.69 gu ge, kd = 0.69 gu gde, gi = ki, where 0.69 is the slope of this fuzzy surface at
   the origin, with gu large enough that e and de stay inside the universe [-1,
   1]: a held push needs wheel offsets near 1.5 rad) and tunes the scaling gains
   and the mixing within a factor 5 of that start. The report also shows the tuned PD-PID.

@@ -184,7 +184,7 @@ def test_main_job_meets_every_constraint_and_says_it_drifts(tmp_path: Path) -> N
     # leaves a slow growing mode: tune says so and exits 1 ("not reported as tuned").
     result = run_cli("tune", str(CONFIG), "--out", str(tmp_path), "--quiet")
     assert result.returncode == 1, result.stdout + result.stderr
-    assert "meets every constraint but is NOT stable on the linearisation" in result.stdout
+    assert "meets every constraint but is NOT shown stable on the linearisation" in result.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     paper, tuned = summary["controllers"]
     assert paper["fell"] and not tuned["fell"]

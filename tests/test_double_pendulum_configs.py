@@ -1,9 +1,10 @@
-"""The shipped seed-000 configs tune end to end and meet their specs (slow).
+"""The shipped seed-000 configs tune end to end, meet their specs and are stable.
 
 Each run is the CLI's ``tune`` on the shipped config, without the feasibility
 check (see README: on this 10-state plant the check's IPOPT problem is too large
 for a test). The tuned controller must meet every constraint, with no scenario
-falling, and the seed's structure (the baseline) must not.
+falling, and be stable on the linearisation over the spec's plant variations; the
+seed's structure (the baseline) must not meet the constraints.
 """
 
 from __future__ import annotations
@@ -31,11 +32,14 @@ def test_config_tunes_to_meet_its_spec(tmp_path: Path, name: str) -> None:
     status = main(["tune", str(CONFIGS / f"{name}.yaml"), "--out", str(out), "--skip-check",
                    "--quiet"])
     summary = json.loads((out / "summary.json").read_text())
-    # Stable on the nominal plant, but not with the payload's CG 0.1 m lower: tune says so.
+    # The search screens every plant of stability.variations: the design is stable (its
+    # only modes on the unit circle hold) on all of them at the stroke Q = 0.2 m.
     stability = summary["stability"]
-    assert stability["stable"] is False and status == 1
-    assert stability["lines"][0].startswith("nominal: marginal")
-    assert any(line.startswith("c = 0.1: unstable") for line in stability["lines"])
+    assert stability["stable"] is True and status == 0
+    names = ["nominal", "mp = 60", "mp = 100", "c = 0.1", "c = 0.35"]
+    assert [line.split(":")[0] for line in stability["lines"]] == names
+    assert all(line.split(":")[1].strip().startswith("marginal, max |z| = 1.000000")
+               for line in stability["lines"])
     baseline, *_, tuned = summary["controllers"]
     assert tuned["feasible"] and not tuned["fell"]
     assert all(c["pass"] for c in tuned["constraints"])

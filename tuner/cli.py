@@ -167,7 +167,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"  linear stability, {line}")
     unstable = stability["stable"] is False
     verdict = ("does NOT meet the spec" if not tuned.feasible else
-               "meets every constraint but is NOT stable on the linearisation" if unstable
+               "meets every constraint but is NOT shown stable on the linearisation" if unstable
                else "meets every constraint")
     print(f"{'interrupted: best so far' if found.interrupted else 'done'} in "
           f"{run['wall_time_s']:.1f} s: tuned controller {verdict}; records in {out}")

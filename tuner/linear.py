@@ -538,8 +538,9 @@ class StabilityCheck:
 
     @property
     def stable(self) -> bool:
-        """No mode grows on any variant whose poles are known."""
-        return all(poles.stable for _, poles in self.variants)
+        """No mode grows on any variant, and every variant's poles are known (a variant
+        without a fixed point is not shown stable)."""
+        return not self.undetermined and all(poles.stable for _, poles in self.variants)
 
     def lines(self) -> list[str]:
         """One line per variant: verdict, largest |z|, and the modes that are not decaying."""
