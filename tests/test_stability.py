@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tuner import spec as spec_module
+from tuner.errors import SpecError
 from tuner.linear import check_stability, closed_loop_system, linearise, operating_state
 from tuner.problem import build
 from tuner.stability import UNSTABLE_TOLERANCE, checked_variations, stability_record
@@ -102,3 +103,12 @@ def test_screen_takes_the_worst_radius_over_the_checked_variations(third_order) 
     assert worst[1] <= 1 + UNSTABLE_TOLERANCE < worst[2] and radii[0, 2] <= 1 + UNSTABLE_TOLERANCE
     screened = problem._screened(values, np.zeros(3))
     assert screened[1] == 0.0 and screened[2] >= 1e7    # unstable on gain 2.5 only
+
+
+def test_the_operating_state_is_read_by_name_and_must_not_be_a_failed_one(third_order) -> None:
+    problem = build(spec_module.load(third_order(stability={"state": {"y": 0.5}})))
+    np.testing.assert_array_equal(operating_state(problem), [0.0, 0.0, 0.5])
+    with pytest.raises(SpecError, match="stability.state.*counts this state as failed"):
+        spec_module.load(third_order(stability={"state": {"y": 2e6}}))   # |y| >= 1e6 fails
+    with pytest.raises(SpecError, match="stability.state.x9.*unknown state"):
+        spec_module.load(third_order(stability={"state": {"x9": 0.0}}))
