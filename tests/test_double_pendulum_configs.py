@@ -50,6 +50,7 @@ def test_config_tunes_to_meet_its_spec(tmp_path: Path, name: str) -> None:
         assert f"## Scenario `{scenario}`" in report
 
 
+@pytest.mark.slow
 def test_a_lighter_payload_settles_off_its_stroke_while_its_unused_integral_drifts() -> None:
     # With 60 kg on the fixed 80 kg weight feed-forward, the payload PD (ki = 0) settles
     # 0.06 m above its reference; the integral nobody reads ramps, so the closed loop has
