@@ -9,9 +9,10 @@ import pytest
 
 from tuner import spec as spec_module
 from tuner.errors import SpecError
-from tuner.linear import check_stability, closed_loop_system, linearise, operating_state
+from tuner.linear import (check_stability, closed_loop_system, linearise, operating_state,
+                          variations_of)
 from tuner.problem import build
-from tuner.stability import UNSTABLE_TOLERANCE, checked_variations, stability_record
+from tuner.stability import UNSTABLE_TOLERANCE, stability_record
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
@@ -93,7 +94,7 @@ def test_screen_takes_the_worst_radius_over_the_checked_variations(third_order) 
     assert radii.shape == (4, 3)
     for k, kp in enumerate(kps):
         check = check_stability(problem, {**problem.values, "out.kp": kp},
-                                checked_variations(problem))
+                                variations_of(problem))
         np.testing.assert_allclose(radii[:, k], [poles.radius for _, poles in check.variants],
                                    atol=1e-9)
         oracle = _loop_poles(problem, {**problem.values, "out.kp": kp})

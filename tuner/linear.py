@@ -568,11 +568,13 @@ def _variant_name(params: dict[str, float]) -> str:
 
 
 def variations_of(problem: Problem) -> list[dict[str, float]]:
-    """The spec's distinct parameter variations: its scenarios' non-empty overrides."""
+    """The spec's distinct parameter variations: its scenarios' non-empty overrides,
+    then its ``stability.variations`` (the plants screened and checked)."""
     out: list[dict[str, float]] = []
-    for sc in problem.spec.scenarios:
-        if sc.params and sc.params not in out:
-            out.append(dict(sc.params))
+    for params in [sc.params for sc in problem.spec.scenarios] + list(
+            problem.spec.stability.variations):
+        if params and params not in out:
+            out.append(dict(params))
     return out
 
 
@@ -589,7 +591,7 @@ def check_stability(problem: Problem, values: dict[str, float],
         Every controller parameter, by name.
     variations
         Plant parameter dicts to check beside the nominal plant (default: the
-        scenarios' overrides, ``variations_of``).
+        scenarios' overrides and ``stability.variations``, ``variations_of``).
     x
         ``(n,)`` operating state (default: every state 0).
     """

@@ -37,7 +37,6 @@ from tuner.fixed_point import SampledLoop, sampled_loop
 from tuner.reader import Node
 
 __all__ = ["StabilitySpec", "Screen", "read_stability", "failed_state", "screen",
-           "checked_variations",
            "stability_record", "UNSTABLE_TOLERANCE"]
 
 #: A radius above 1 + this is a growing mode (an uncontrolled integrator sits at 1).
@@ -135,23 +134,14 @@ class Screen:
         return self.variant_radii(values).max(axis=0)
 
 
-def checked_variations(problem: Any) -> list[dict[str, float]]:
-    """The plant variations checked beside the nominal plant: the scenarios'
-    overrides, then the spec's ``stability.variations``."""
-    from tuner.linear import variations_of
-
-    variations = variations_of(problem)
-    return variations + [v for v in problem.spec.stability.variations if v not in variations]
-
-
 def screen(problem: Any) -> Screen | None:
     """The Screen of ``problem`` at its operating point (``operating_state``) over the nominal
-    plant and ``checked_variations``, or None when the loop has no CasADi form
+    plant and ``tuner.linear.variations_of``, or None when the loop has no CasADi form
     (fuzzy loops) or the nominal plant cannot be held at rest there.
 
     A variation whose plant cannot be held there is left to the check after the run.
     """
-    from tuner.linear import equilibrium, operating_state
+    from tuner.linear import equilibrium, operating_state, variations_of
 
     if not problem.controller.symbolic:
         return None
@@ -160,15 +150,16 @@ def screen(problem: Any) -> Screen | None:
         equilibrium(problem.plant, x)
     except SpecError:
         return None
+    variations = variations_of(problem)
     plants = [problem.plant]
-    for params in checked_variations(problem):
+    for params in variations:
         variant = dataclasses.replace(problem.plant, **params)
         try:
             equilibrium(variant, x)
         except SpecError:
             continue
         plants.append(variant)
-    varied = sorted({name for params in checked_variations(problem) for name in params})
+    varied = sorted({name for params in variations for name in params})
     fixed = {n: v for n, v in problem.values.items() if n not in problem.space.names}
     loop = sampled_loop(problem, fixed, problem.plant, varied, x)
     return Screen(loop, np.array([[getattr(plant, n) for plant in plants] for n in varied],
@@ -187,7 +178,7 @@ def stability_record(problem: Any, values: dict[str, float]) -> dict[str, Any]:
     if not problem.controller.symbolic:
         return {"stable": None, "lines": ["not checked: the fuzzy loops have no CasADi form"]}
     try:
-        check = check_stability(problem, values, checked_variations(problem))
+        check = check_stability(problem, values)
     except SpecError as exc:
         return {"stable": None, "lines": [f"not checked: {exc}"]}
     return {"stable": check.stable, "lines": check.lines()}
