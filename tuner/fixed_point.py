@@ -20,7 +20,7 @@ drift, ``(z_next - z) / dt`` at that point, is reported beside the poles.
 ``SampledLoop`` holds one CasADi Function of ``(z, p, q)``: ``p`` the controller
 parameters left free (the others substituted by their values), ``q`` the plant
 parameters that vary, so one Function serves every candidate and every plant
-variant, evaluated for all of them in one mapped call.
+variant, evaluated for all of them in one mapped call per Newton step.
 """
 
 from __future__ import annotations
