@@ -37,7 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from tuner.controllers.pid import PIDLoop
-from plants.contract import has_outputs
+from plants.contract import has_outputs, output_names, outputs
 from tuner.errors import SpecError
 from tuner.ops import casadi_ops
 from tuner.problem import Problem
@@ -101,6 +101,16 @@ def _plant_function(plant: Any) -> Any:
     f = plant.dynamics(x, u, d, casadi_ops())
     return ca.Function("f", [x, u, d], [f, ca.jacobian(f, x), ca.jacobian(f, u),
                                          ca.jacobian(f, d)])
+
+
+def _output_function(plant: Any) -> Any:
+    """CasADi ``(x, u) -> (dy/dx, dy/du)`` of the plant's outputs (its states if it has none)."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", len(plant.state_names))
+    u = ca.SX.sym("u", len(plant.input_names))
+    y = outputs(plant, x, u, casadi_ops())
+    return ca.Function("y", [x, u], [ca.jacobian(y, x), ca.jacobian(y, u)])
 
 
 def _gauss_newton(residual: Any, v: np.ndarray) -> tuple[np.ndarray, float]:
@@ -197,11 +207,10 @@ def linearise(problem: Problem, x: np.ndarray, plant: Any | None = None) -> Line
     x, u = equilibrium(plant, x)
     _, a, b, e = (np.array(m) for m in _plant_function(plant)(
         x, u, np.zeros(len(plant.disturbance_names))))
-    c = np.eye(len(x))[problem.measured]
-    d = np.zeros((len(problem.measured), len(u)))
+    c, d = (np.array(m)[problem.measured] for m in _output_function(plant)(x, u))
     return Linearisation(a, b, e, c, d, x, u, tuple(plant.state_names),
                          tuple(plant.input_names), tuple(plant.disturbance_names),
-                         tuple(plant.state_names[i] for i in problem.measured))
+                         tuple(output_names(plant)[i] for i in problem.measured))
 
 
 # --- closed-loop poles ----------------------------------------------------------------
