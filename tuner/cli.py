@@ -123,6 +123,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    from tuner.baselines.compared import baseline_outcomes
     from tuner.checkpoint import sigterm_as_interrupt
     from tuner.executors import open_executor, override
     from tuner.outcome import evaluate_outcome
@@ -151,18 +152,21 @@ def cmd_tune(args: argparse.Namespace) -> int:
                      pool, journal)
     check_lines = journal.start.check
     tuned = evaluate_outcome(problem, found.best, "tuned")
-    outcomes = reference_outcomes(problem) + [tuned]
+    designed, baselines = baseline_outcomes(problem, out, args.spec or journal.start.source)
+    outcomes = designed + reference_outcomes(problem) + [tuned]
     stability = stability_record(problem, found.best)
     lqr = cost_ratios(problem, found.best) if problem.spec.baselines.lqr else None
     run = {"run_id": out.name, "optimiser": name, "seed": seed, "budget": budget,
            "nfev": found.result.nfev, "nit": found.result.nit,
            "message": found.result.message, "interrupted": found.interrupted,
-           "stability": stability, "lqr": lqr, **first_feasible(out / "history.jsonl"),
+           "stability": stability, "lqr": lqr, "baselines": baselines,
+           **first_feasible(out / "history.jsonl"),
            "wall_time_s": round(time.perf_counter() - started, 3)}
     write_records(problem, out, outcomes, run, check_lines, found.best,
                   f"tuned by `tuner tune {args.spec or journal.start.source}` ({name}, "
                   f"seed {seed}, {found.result.nfev} simulations)")
     _print_constraints(tuned)
+    _print_baselines(baselines, designed)
     for line in stability["lines"]:
         print(f"  linear stability, {line}")
     unstable = stability["stable"] is False
@@ -355,6 +359,18 @@ def cmd_pareto(args: argparse.Namespace) -> int:
               f"{front.costs[i, 1]:.6g} -> {out / 'gains' / (name + '.yaml')}")
     print(f"records: {out}")
     return EXIT_OK if len(front.costs) else EXIT_NOT_MET
+
+
+def _print_baselines(entries: list[dict], outcomes: list) -> None:
+    """One line per baseline of ``baselines.report``: its constraints met, or why it has none."""
+    scored = iter(outcomes)
+    for entry in entries:
+        if entry["scored"]:
+            a = next(scored).assessment
+            print(f"  baseline {entry['label']}: {int(a.passed[0].sum())}/{a.passed.shape[1]} "
+                  f"constraints met, loss {a.loss[0]:.6g} ({entry['gains_file']})")
+        else:
+            print(f"  baseline {entry['label']}: not designed: {entry['reason']}")
 
 
 def _print_constraints(outcome) -> None:

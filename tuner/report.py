@@ -70,12 +70,17 @@ def report_blocks(comparison: Comparison) -> list[Block]:
     for note in dict.fromkeys(r.summary.get("plant_note") for r in comparison.runs):
         if note:
             blocks.append(Paragraph(f"**Plant parameters.** {note}"))
-    blocks += [Heading(2, "Verdict"), Bullets(tuple(_verdict(c) for c in controllers))]
+    unscored = tuple(f"**{b['label']}**: not designed: {b['reason']}."
+                     for run in comparison.runs for b in run.summary.get("baselines") or ()
+                     if not b["scored"])
+    blocks += [Heading(2, "Verdict"),
+               Bullets(unscored + tuple(_verdict(c) for c in controllers))]
     for run in comparison.runs:
         if run.summary.get("check"):
             where = f" of {run.name}" if len(comparison.runs) > 1 else ""
             blocks += [Heading(2, f"Feasibility check{where} (any controller, same actuator "
                                   "limits)"), Bullets(tuple(run.summary["check"]))]
+    blocks += _baselines_blocks(comparison)
     for index, sc in enumerate(comparison.scenarios):
         blocks += [Heading(2, f"Scenario `{sc['name']}` ({sc['duration']:g} s)"),
                    Figure(f"responses_{sc['name']}",
@@ -136,7 +141,35 @@ def _verdict(c: ControllerRecord) -> str:
     state = "meets every constraint" if c.summary["feasible"] else (
         f"fails: falls ({', '.join(fell)})" if fell else
         f"fails {total - met} of {total} constraints")
-    return f"**{c.label}**: {state} ({met}/{total} constraints met)."
+    return f"**{c.label}**: {state} ({met}/{total} constraints met, loss {c.summary['loss']:.4g})."
+
+
+def _baselines_blocks(comparison: Comparison) -> list[Block]:
+    """Per run with ``baselines.report``: how each classical baseline was designed."""
+    out: list[Block] = []
+    for run in comparison.runs:
+        entries = run.summary.get("baselines") or ()
+        if not entries:
+            continue
+        where = f" ({run.name})" if len(comparison.runs) > 1 else ""
+        items = []
+        for b in entries:
+            if b["scored"]:
+                found = "; ".join(b["lines"] + [f"linear stability, {line}"
+                                                for line in b["stability"]])
+                items.append(f"**{b['label']}**: `{b['gains_file']}`, from `{b['command']}`: "
+                             f"{found}")
+            else:
+                items.append(f"**{b['label']}**: not designed, so not scored: {b['reason']}")
+        out += [Heading(2, f"Classical baselines{where}"),
+                Paragraph("Designed by `tuner baseline` from the spec's values at rest, each "
+                          "loop with the others closed, and scored like `tuner evaluate` "
+                          "(the same scenarios, metrics and bounds); their columns come "
+                          "before the spec's baseline and the tuned controller. The loss is "
+                          "the cost when every constraint is met, above 1e7 when not "
+                          "(see README, Loss)."),
+                Bullets(tuple(items))]
+    return out
 
 
 def _scenario_tables(sc: dict, controllers: tuple[ControllerRecord, ...]) -> list[Block]:

@@ -35,7 +35,7 @@ from tuner.space import Space
 from tuner.spec import Spec, StageSpec, load, read_gains_file
 
 __all__ = ["TuneResult", "tune", "first_feasible", "write_records", "reference_outcomes", "reference_controllers",
-           "write_spec", "SIGN_CONVENTION"]
+           "write_spec", "trace_tags", "SIGN_CONVENTION"]
 
 SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
                    "mix.<input>.<loop> is the weight of a loop's output in a plant input.")
@@ -168,7 +168,8 @@ def write_records(problem: Problem, run_dir: Path, outcomes: list[Outcome],
     write_spec(problem.spec, run_dir)
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION)
-    traces = [o.write_traces(run_dir / "traces", _slug(o.label)) for o in outcomes]
+    traces = [o.write_traces(run_dir / "traces", tag)
+              for o, tag in zip(outcomes, trace_tags([o.label for o in outcomes]))]
     write_metrics(run_dir / "metrics.csv", outcomes)
     write_json(run_dir / "summary.json", {
         **run, "spec": problem.spec.name,
@@ -211,5 +212,15 @@ def reference_controllers(problem: Problem) -> list[tuple[Problem, dict[str, flo
     return out
 
 
-def _slug(label: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in label.split(" (")[0]).strip("_") or "run"
+def trace_tags(labels: list[str]) -> list[str]:
+    """A distinct file-name tag per label: its words before `` (``, non-alphanumerics as
+    ``_``; a tag already taken gets ``_2``, ``_3``, ... (``paper (A)``, ``paper (B)``)."""
+    tags: list[str] = []
+    for text in labels:
+        base = "".join(c if c.isalnum() else "_" for c in text.split(" (")[0]).strip("_") or "run"
+        tag, n = base, 1
+        while tag.lower() in (t.lower() for t in tags):  # case-insensitive file systems
+            n += 1
+            tag = f"{base}_{n}"
+        tags.append(tag)
+    return tags

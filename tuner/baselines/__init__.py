@@ -12,7 +12,7 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["METHODS", "Design", "design"]
+__all__ = ["METHODS", "Design", "design", "designed_loops"]
 
 #: Method name -> (module, what it does).
 METHODS: dict[str, tuple[str, str]] = {
@@ -43,7 +43,11 @@ class Design:
     data
         Plain data for ``baseline.json`` (ultimate gains, periods, bounds, ...).
     complete
-        Whether every loop was designed (False: some kept their start gains).
+        Whether every loop was designed (False: some kept their start gains, or
+        the design misses its own bounds).
+    designed
+        The loops whose gains the method set; empty when it designed none (its
+        ``gains`` are then the start's).
     """
 
     method: str
@@ -51,6 +55,12 @@ class Design:
     lines: tuple[str, ...]
     data: dict[str, Any] = field(default_factory=dict)
     complete: bool = True
+    designed: tuple[str, ...] = ()
+
+
+def designed_loops(data: dict[str, Any]) -> tuple[str, ...]:
+    """The loops of a design's per-loop ``data`` that got gains (an entry with ``gains``)."""
+    return tuple(name for name, entry in data.items() if entry.get("gains"))
 
 
 def design(method: str, problem: Any, values: dict[str, float], x: Any) -> Design:

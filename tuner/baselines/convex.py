@@ -37,7 +37,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tuner.baselines import Design
+from tuner.baselines import Design, designed_loops
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import ConvexOptions
 from tuner.linear import (UNIT_CIRCLE, closed_loop_poles, closed_loop_system, frequency_grid,
@@ -170,4 +170,5 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
         lines.append(f"{info.name}: {account}")
         data[info.name] = {"gains": new, "account": account}
     return Design("convex", gains, tuple(lines), data,
-                  complete=not any("cannot be met" in line for line in lines))
+                  complete=not any("cannot be met" in line for line in lines),
+                  designed=designed_loops(data))

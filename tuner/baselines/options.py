@@ -7,6 +7,7 @@ baselines:
   lqr:                                                     # cost integral of dx'Q dx + du'R du
     Q: {x: 1, theta: 1}                                    # per state, 1/state unit^2 (default 0)
     R: {VL: 0.001, VR: 0.001}                              # per input, 1/input unit^2, > 0
+  report: [zn, relay, convex]   # `tuner tune` designs these and sets them in its report
 ```
 """
 
@@ -17,7 +18,8 @@ from typing import Any
 
 from tuner.reader import Node
 
-__all__ = ["RelayOptions", "ConvexOptions", "LQROptions", "BaselineOptions", "read_baselines"]
+__all__ = ["RelayOptions", "ConvexOptions", "LQROptions", "BaselineOptions", "REPORTABLE",
+           "read_baselines"]
 
 
 @dataclass(frozen=True)
@@ -51,11 +53,21 @@ class LQROptions:
 
 @dataclass(frozen=True)
 class BaselineOptions:
-    """Settings of every baseline method; ``lqr`` is None when the spec gives no weights."""
+    """Settings of every baseline method; ``lqr`` is None when the spec gives no weights.
+
+    ``report`` names the gain-designing methods (``REPORTABLE``) that ``tuner tune``
+    runs after its search, to set beside the paper's and the tuned controller.
+    """
 
     relay: RelayOptions
     convex: ConvexOptions
     lqr: LQROptions | None
+    report: tuple[str, ...]
+
+
+#: The methods that design PID gains, so a report can score them (``lqr`` designs none:
+#: its bound is reported per scenario when ``baselines.lqr`` is given).
+REPORTABLE = ("zn", "relay", "convex")
 
 
 def read_baselines(node: Node, plant: Any) -> BaselineOptions:
@@ -84,8 +96,23 @@ def read_baselines(node: Node, plant: Any) -> BaselineOptions:
                                     f"{', '.join(missing)}")
         lqr.done()
         lqr_options = LQROptions(q, r)
+    report = _report(node.get("report", []))
     node.done()
-    return BaselineOptions(relay_options, convex_options, lqr_options)
+    return BaselineOptions(relay_options, convex_options, lqr_options, report)
+
+
+def _report(node: Node) -> tuple[str, ...]:
+    """``baselines.report``: distinct names of ``REPORTABLE`` methods."""
+    names = []
+    for item in node.elements():
+        if item.value == "lqr":
+            raise item.fail("lqr designs no PID gains to score; with baselines.lqr the "
+                            "report gives its bound per scenario")
+        name = item.string(REPORTABLE)
+        if name in names:
+            raise item.fail(f"{name} is listed twice")
+        names.append(name)
+    return tuple(names)
 
 
 def _above_one(node: Node) -> float:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from tuner.baselines import Design
+from tuner.baselines import Design, designed_loops
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import RelayOptions
 from tuner.baselines.ziegler_nichols import zn_gains
@@ -166,4 +166,4 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
                            "oscillation_amplitude": found.amplitude,
                            "ultimate_period_s": found.period, "ultimate_gain": ku,
                            "gains": new}
-    return Design("relay", gains, tuple(lines), data, complete)
+    return Design("relay", gains, tuple(lines), data, complete, designed_loops(data))

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from tuner.baselines import Design
+from tuner.baselines import Design, designed_loops
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.linear import UNIT_CIRCLE, frequency_data, linearise, loop_transfers
 from tuner.problem import Problem
@@ -114,4 +114,5 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
                      + ", ".join(f"{k} = {v:.6g}" for k, v in new.items()))
         data[info.name] = {"ultimate_gain": found.gain, "ultimate_period_s": found.period,
                            "gains": new}
-    return Design("zn", gains, tuple(lines), data, complete)
+    return Design("zn", gains, tuple(lines), data, complete, designed_loops(data))
+

@@ -1,0 +1,81 @@
+"""The baselines a tuning run sets beside its tuned controller (the spec's ``baselines.report``).
+
+After its search, ``tuner tune`` designs each named method exactly as ``tuner
+baseline SPEC --method NAME`` does (from the spec's values, at rest), writes the
+method's ``gains.yaml`` and ``baseline.json`` into ``RUN/baselines/<method>/``, and
+scores the gains with ``evaluate_outcome``, as ``tuner evaluate`` does. The report
+puts them before the spec's baseline (the paper's controller) and the tuned one.
+
+A method that designs no loop (no ultimate gain, no limit cycle, a start that does
+not stabilise) or cannot run on the controller (fuzzy loops) is not scored: it is
+recorded with its one-line reason.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from tuner.baselines import design
+from tuner.baselines.command import write_design
+from tuner.errors import SpecError
+from tuner.linear import operating_state
+from tuner.outcome import Outcome, evaluate_outcome
+from tuner.problem import Problem
+
+__all__ = ["label", "baseline_outcomes"]
+
+
+def label(problem: Problem, method: str) -> str:
+    """The report's name for baseline ``method`` (its column, its traces' file names)."""
+    convex = problem.spec.baselines.convex
+    return {"zn": "ZN (ultimate gain)", "relay": "relay (Åström–Hägglund)",
+            "convex": f"convex (Ms {convex.ms:g}, Mt {convex.mt:g})"}[method]
+
+
+def baseline_outcomes(problem: Problem, run_dir: Path,
+                      spec_file: str) -> tuple[list[Outcome], list[dict[str, Any]]]:
+    """Design, record and score every baseline of ``baselines.report``.
+
+    Parameters
+    ----------
+    problem
+        The run's problem.
+    run_dir
+        The run directory; each method writes into ``baselines/<method>/`` there.
+    spec_file
+        The spec as given on the command line, for the recorded command.
+
+    Returns
+    -------
+    outcomes
+        The scored baselines, in the spec's order.
+    entries
+        Per method, plain data for ``summary.json``: ``method``, ``label``,
+        ``command``, ``scored``, ``lines`` (one finding per loop), and either
+        ``gains_file`` (relative to ``run_dir``) and ``stability`` (lines) or
+        ``reason``.
+    """
+    values = dict(problem.values)
+    x = operating_state(problem)
+    outcomes, entries = [], []
+    for method in problem.spec.baselines.report:
+        name = label(problem, method)
+        command = f"tuner baseline {spec_file} --method {method}"
+        entry: dict[str, Any] = {"method": method, "label": name, "command": command}
+        try:
+            found = design(method, problem, values, x)
+        except SpecError as exc:
+            entries.append({**entry, "scored": False, "lines": [], "reason": exc.message})
+            continue
+        written = write_design(problem, found, values, x, run_dir / "baselines" / method,
+                               command)
+        entry["lines"] = list(found.lines)
+        if written.gains_file is None:
+            entries.append({**entry, "scored": False, "reason": "; ".join(found.lines)})
+            continue
+        outcomes.append(evaluate_outcome(problem, found.gains, name))
+        entries.append({**entry, "scored": True,
+                        "gains_file": str(written.gains_file.relative_to(run_dir)),
+                        "stability": list(written.stability)})
+    return outcomes, entries
