@@ -66,6 +66,7 @@ optimiser:
   budget: 3000
   options: {popsize: 64}
 baselines:                  # settings of `tuner baseline` (see README, Baselines)
+  report: [zn, relay, convex]   # designed after the search and set beside the paper's gains
   lqr:
     # the quadratic counterpart of the cost above: ISE of x and theta plus 0.001 x the
     # effort of each motor; delta is weighed only so that the uncontrolled heading is a

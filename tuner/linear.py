@@ -46,7 +46,7 @@ from tuner.rollout import closed_loop
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
     "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles", "pid_transfer",
-    "pid_loops", "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
+    "pid_loops", "mixing_matrix", "sampled_plant", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.
@@ -363,13 +363,20 @@ def pid_transfer(loop: PIDLoop, values: dict[str, float]) -> Any:
     ``C(z) = kp + ki dt / (z - 1) + kd (z - 1) / ((tf + dt) z - tf)``: forward-Euler
     integral over earlier samples, backward-Euler filtered derivative (time constant
     ``tf``, s). Output limits and anti-windup are nonlinear and left out.
+
+    Realised in state space (python-control ``StateSpace``) with the two states
+    the loop keeps, its error sum ``s`` and its filter state ``f``: ``s+ = s + e``
+    gives ``ki dt / (z - 1)``, and with ``a = tf + dt``, ``p = tf / a``, ``f+ = p f + e``
+    and ``(kd / a) ((p - 1) f + e)`` give ``kd (z - 1) / (a z - tf)``.
     """
     import control
 
     kp, ki, kd = (values[name] for name in loop.parameter_names)
     dt, tf = loop.dt, loop.derivative_filter
-    return (control.tf([kp], [1.0], dt) + control.tf([ki * dt], [1.0, -1.0], dt)
-            + control.tf([kd, -kd], [tf + dt, -tf], dt))
+    a = tf + dt
+    pole = tf / a
+    return control.ss([[1.0, 0.0], [0.0, pole]], [[1.0], [1.0]],
+                      [[ki * dt, kd * (pole - 1) / a]], [[kp + kd / a]], dt)
 
 
 def pid_loops(problem: Problem) -> tuple[PIDLoop, ...]:
@@ -394,7 +401,7 @@ def mixing_matrix(problem: Problem, values: dict[str, float]) -> np.ndarray:
     return out
 
 
-def _sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
+def sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
     """The ZOH-sampled plant from the loops' outputs (through the mixing) to their measurements."""
     import control
 
@@ -403,17 +410,20 @@ def _sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisatio
     return plant * mixing_matrix(problem, values)
 
 
-def closed_loop_system(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
+def closed_loop_system(problem: Problem, values: dict[str, float], lin: Linearisation,
+                       forward: Any | None = None) -> Any:
     """The linear sampled closed loop of every PID loop (python-control ``StateSpace``).
 
     Built from the transfer functions alone, it is an independent account of the
-    poles ``closed_loop_poles`` finds from the rollout's Jacobian.
+    poles ``closed_loop_poles`` finds from the rollout's Jacobian. ``forward`` is
+    ``sampled_plant(problem, values, lin)`` when the caller already has it (it
+    depends only on the mixing weights, not on the loops' gains).
     """
     import control
 
-    controllers = [control.ss(pid_transfer(loop, values)) for loop in pid_loops(problem)]
-    return control.feedback(_sampled_plant(problem, values, lin), control.append(*controllers),
-                            sign=-1)
+    forward = sampled_plant(problem, values, lin) if forward is None else forward
+    controllers = [pid_transfer(loop, values) for loop in pid_loops(problem)]
+    return control.feedback(forward, control.append(*controllers), sign=-1)
 
 
 def loop_transfers(problem: Problem, values: dict[str, float],
@@ -428,7 +438,7 @@ def loop_transfers(problem: Problem, values: dict[str, float],
 
     loops = pid_loops(problem)
     dt = problem.controller.dt
-    forward = _sampled_plant(problem, values, lin)
+    forward = sampled_plant(problem, values, lin)
     controllers = [pid_transfer(loop, values) for loop in loops]
     out = []
     for j in range(len(loops)):

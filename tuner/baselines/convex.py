@@ -41,7 +41,7 @@ from tuner.baselines import Design, designed_loops
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import ConvexOptions
 from tuner.linear import (UNIT_CIRCLE, closed_loop_poles, closed_loop_system, frequency_grid,
-                          linearise, loop_transfers)
+                          linearise, loop_transfers, sampled_plant)
 from tuner.problem import Problem
 from tuner.values import Tunable
 
@@ -159,8 +159,10 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
     options = problem.spec.baselines.convex
     gains = dict(values)
     lines, data = [], {}
+    forward = sampled_plant(problem, gains, lin)   # the gains designed here leave it as it is
+
     def stable(changes: dict[str, float]) -> bool:
-        poles = closed_loop_system(problem, {**gains, **changes}, lin).poles()
+        poles = closed_loop_system(problem, {**gains, **changes}, lin, forward).poles()
         return bool(np.all(np.abs(poles) <= 1.0 + UNIT_CIRCLE))
 
     for info in loop_infos(problem, gains):
