@@ -90,6 +90,7 @@ def test_ipopt_tunes_through_the_cli(tmp_path: Path) -> None:
         sc["duration"] = 3
         del sc["specs"]
     data["baseline"]["gains"] = str(TUNED)
+    del data["baselines"]["report"]   # tests/test_baseline_report.py covers them
     cfg = tmp_path / "short.yaml"
     cfg.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"

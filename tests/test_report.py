@@ -48,6 +48,7 @@ def small_spec(folder: Path, seed: int = 1) -> Path:
     spec["seed"] = seed
     spec["optimiser"] = {"name": "cmaes", "budget": 32, "options": {"popsize": 16}}
     spec["baseline"]["gains"] = str(PAPER_GAINS)
+    del spec["baselines"]["report"]   # tests/test_baseline_report.py covers them
     path = folder / f"spec{seed}.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path
