@@ -122,7 +122,10 @@ def test_a_baseline_that_designs_nothing_shows_its_reason(run) -> None:
     assert not entry["scored"] and "no limit cycle" in entry["reason"]
     markdown = (out / "report.md").read_text()
     verdict = markdown.split("## Verdict", 1)[1].split("##", 1)[0]
-    assert f"- **relay (Åström–Hägglund)**: not designed: {entry['reason']}." in verdict
+    assert "- **relay (Åström–Hägglund)**: not designed, so not scored" in verdict
+    section = markdown.split("## Classical baselines", 1)[1].split("##", 1)[0]
+    assert f"- **relay (Åström–Hägglund)**: not designed, so not scored: {entry['reason']}\n" \
+        in section
     assert "relay (Åström–Hägglund)" not in markdown.split("| Specification |", 1)[1].split(
         "\n", 1)[0]
 
@@ -143,7 +146,7 @@ def test_a_fuzzy_controller_gets_the_reason_instead_of_a_crash(tmp_path: Path) -
     assert main(["tune", str(path), "--out", str(out), "--skip-check", "--quiet"]) in (0, 1)
     (entry,) = json.loads((out / "summary.json").read_text())["baselines"]
     assert entry["reason"].startswith("this needs PID loops")
-    assert "**ZN (ultimate gain)**: not designed: this needs PID loops" in (
+    assert "**ZN (ultimate gain)**: not designed, so not scored: this needs PID loops" in (
         out / "report.md").read_text()
 
 

@@ -119,3 +119,35 @@ def test_missing_pymoo_and_missing_costs_are_one_line_errors(tmp_path: Path, mon
     spec.write_text(yaml.safe_dump(document, sort_keys=False))
     assert main(["validate", str(spec)]) == 2
     assert capsys.readouterr().err.startswith("error: objective.pareto: expected two costs")
+
+
+@pytest.mark.parametrize("aggregate", ["worst", "mean"])
+def test_a_robust_objective_scores_each_candidate_on_every_sampled_plant(
+        tmp_path: Path, aggregate: str) -> None:
+    from tuner.pareto import _costs
+
+    spec = yaml.safe_load(small_spec(tmp_path).read_text())
+    spec["uncertainty"] = {"parameters": {"Mp": {"relative": 0.2}}}
+    spec["objective"]["robust"] = {"samples": 3, "aggregate": aggregate}
+    path = tmp_path / "robust.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    problem = build(load(path))
+    names = tuple(problem.spec.pareto)
+    z = np.random.default_rng(4).random((6, problem.space.dim))
+    costs, feasible, violation = _costs(problem, names, z)
+    # oracle: one plain spec per plant (the nominal first), the body mass written in it
+    per_plant = []
+    for mass in problem.variants["Mp"]:
+        plain = {k: v for k, v in spec.items() if k != "uncertainty"}
+        plain["objective"] = {k: v for k, v in spec["objective"].items() if k != "robust"}
+        plain["plant"] = {**spec["plant"], "params": {"Mp": float(mass)}}
+        one = tmp_path / "one.yaml"
+        one.write_text(yaml.safe_dump(plain, sort_keys=False))
+        per_plant.append(_costs(build(load(one)), names, z))
+    assert len(per_plant) == 4
+    every = np.stack([c for c, _, _ in per_plant])
+    expected = every.mean(axis=0) if aggregate == "mean" else every.max(axis=0)
+    np.testing.assert_allclose(costs, expected, rtol=1e-9)
+    np.testing.assert_array_equal(feasible, np.all([f for _, f, _ in per_plant], axis=0))
+    np.testing.assert_allclose(violation, np.where(
+        feasible, 0.0, np.max([v for _, _, v in per_plant], axis=0)), rtol=1e-9)

@@ -7,6 +7,11 @@ stays up and meets every constraint with the spec's margin; an infeasible one
 carries the constraint violation ``loss / 1e7`` of `objectives.specs`, so falls
 rank behind violations as in ``tune``. The front is the non-dominated set of
 every feasible candidate evaluated, not only of the last population.
+
+With ``objective.robust`` each candidate is simulated on the nominal plant and
+the robust objective's sampled plants: it is feasible when it is feasible on
+every one, its costs are their worst (``aggregate: worst``) or their mean, and
+its violation is that of its worst plant.
 """
 
 from __future__ import annotations
@@ -117,12 +122,20 @@ def pareto_search(problem: Problem, budget: int, popsize: int, seed: int) -> Fro
 def _costs(problem: Problem, names: tuple[str, ...],
            z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(K, 2)`` costs, ``(K,)`` feasibility and ``(K,)`` violation (0 when feasible)."""
-    trace = problem.simulate(problem.candidate_values(z))
+    values = problem.candidate_values(z)
+    if problem.variants:
+        trace = problem.simulate_variants(values, problem.variants)
+    else:
+        trace = problem.simulate(values)
     assessed = [problem.assess(trace, tightened=True, cost=problem.spec.pareto[name])
                 for name in names]
-    a = assessed[0]
-    return (np.column_stack([x.cost for x in assessed]), a.feasible,
-            np.where(a.feasible, 0.0, a.loss / INFEASIBLE))
+    rows = (-1, z.shape[0])   # (variants, candidates); a single row without a robust objective
+    costs = np.stack([x.cost.reshape(rows) for x in assessed], axis=-1)
+    feasible = assessed[0].feasible.reshape(rows).all(axis=0)
+    worst = assessed[0].loss.reshape(rows).max(axis=0)
+    mean = problem.spec.robust is not None and problem.spec.robust.aggregate == "mean"
+    return (costs.mean(axis=0) if mean else costs.max(axis=0), feasible,
+            np.where(feasible, 0.0, worst / INFEASIBLE))
 
 
 def write_front(problem: Problem, front: Front, out: Path, spread: int, run: dict[str, Any],

@@ -114,19 +114,24 @@ class Problem:
         """What the simulations run on: ``"numpy"`` or ``"compiled"``."""
         return "numpy" if self.simulator is simulate else "compiled"
 
-    def assess_variants(self, values: dict[str, Any], variants: dict[str, np.ndarray],
-                        extra_metrics: tuple[str, ...] = (),
-                        tightened: bool = False) -> Assessment:
+    def simulate_variants(self, values: dict[str, Any], variants: dict[str, np.ndarray]) -> Trace:
         """K candidates, each on N plant variants (``(N,)`` values per parameter).
 
-        The assessment has K N rows; row ``n * K + k`` is candidate k on variant n.
+        Candidate row ``n * K + k`` of the trace is candidate k on variant n.
         """
         k = _batch_size(values)
         n = _batch_size(variants)
         tiled = {name: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), n)
                  for name, v in values.items()}
         plant = {name: np.repeat(v, k) for name, v in variants.items()}
-        return self.assess(self.simulate(tiled, plant), extra_metrics, tightened)
+        return self.simulate(tiled, plant)
+
+    def assess_variants(self, values: dict[str, Any], variants: dict[str, np.ndarray],
+                        extra_metrics: tuple[str, ...] = (),
+                        tightened: bool = False) -> Assessment:
+        """``simulate_variants`` assessed: K N rows, row ``n * K + k`` is candidate k on
+        variant n."""
+        return self.assess(self.simulate_variants(values, variants), extra_metrics, tightened)
 
     def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = (),
                tightened: bool = False, cost: tuple[CostTerm, ...] | None = None) -> Assessment:

@@ -70,7 +70,8 @@ def report_blocks(comparison: Comparison) -> list[Block]:
     for note in dict.fromkeys(r.summary.get("plant_note") for r in comparison.runs):
         if note:
             blocks.append(Paragraph(f"**Plant parameters.** {note}"))
-    unscored = tuple(f"**{b['label']}**: not designed: {b['reason']}."
+    unscored = tuple(f"**{b['label']}**: not designed, so not scored (why: see Classical "
+                     "baselines)."
                      for run in comparison.runs for b in run.summary.get("baselines") or ()
                      if not b["scored"])
     blocks += [Heading(2, "Verdict"),
