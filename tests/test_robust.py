@@ -94,8 +94,12 @@ def test_robust_fractions_match_independent_simulations(tmp_path: Path, capsys) 
     with (out / "robust_samples.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 10 and report["samples"] == 10
-    for name in ("robust.md", "robust_metrics.png", "robust_parameters.png"):
+    for name in ("robust.md", "figures/robust_metrics.png", "figures/robust_parameters.png"):
         assert (out / name).stat().st_size > 0
+    page = (out / "robust.html").read_text()   # the same report, its figures embedded
+    assert page.count('src="data:image/png;base64,') == 2
+    assert "<th>Samples meeting every constraint</th>" in page
+    assert "(figures/robust_metrics.png)" in (out / "robust.md").read_text()
     labels = [c["label"] for c in report["controllers"]]
     assert labels == ["paper (Ziegler-Nichols)", "balancing_robot_pid_tuned"]
     tuned = report["controllers"][1]

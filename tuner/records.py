@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 __all__ = [
-    "write_text", "write_bytes", "write_png", "write_csv", "write_gains", "append_history",
+    "write_text", "write_bytes", "png_bytes", "write_png", "write_csv", "write_gains", "append_history",
     "write_json", "write_traces", "package_versions", "new_run_dir", "plain",
 ]
 
@@ -75,11 +75,16 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
 
 
-def write_png(path: Path, figure: Any) -> None:
-    """A matplotlib ``Figure`` as a PNG file."""
+def png_bytes(figure: Any) -> bytes:
+    """A matplotlib ``Figure`` as PNG bytes (110 dpi, cropped to its contents)."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-    write_bytes(path, buffer.getvalue())
+    return buffer.getvalue()
+
+
+def write_png(path: Path, figure: Any) -> None:
+    """A matplotlib ``Figure`` as a PNG file."""
+    write_bytes(path, png_bytes(figure))
 
 
 def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:

@@ -22,7 +22,7 @@ from tuner.problem import REPORT_METRICS
 from tuner.records import write_bytes, write_text
 from tuner.runs import Comparison, ControllerRecord, compare_runs
 
-__all__ = ["report_blocks", "write_report", "format_value"]
+__all__ = ["report_blocks", "write_report", "write_document", "format_value"]
 
 _TITLES = {
     "rise_time": "Rise time (s)", "settling_time": "Settling time (s)",
@@ -47,14 +47,19 @@ def write_report(runs: list[Path], out: Path) -> Path:
 
     Reads only the runs' records. Returns the path of ``report.html``.
     """
-    blocks = report_blocks(compare_runs(runs))
+    return write_document(report_blocks(compare_runs(runs)), out, "report")
+
+
+def write_document(blocks: list[Block], out: Path, stem: str) -> Path:
+    """Write ``blocks`` as ``<stem>.md`` and the self-contained ``<stem>.html`` into ``out``,
+    each figure drawn once into ``figures/<name>.png``. Returns the path of the HTML page."""
     images = {}
     for block in blocks:
         if isinstance(block, Figure):
             images[block.name] = block.draw()
             write_bytes(out / "figures" / f"{block.name}.png", images[block.name])
-    write_text(out / "report.md", markdown(blocks))
-    html = out / "report.html"
+    write_text(out / f"{stem}.md", markdown(blocks))
+    html = out / f"{stem}.html"
     write_text(html, html_page(blocks, images))
     return html
 

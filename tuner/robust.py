@@ -3,9 +3,10 @@
 For each controller (the spec's baseline and compared controllers, then the
 tuned one) it reports the fraction of samples meeting each constraint (a sample
 on which the plant falls meets none), the worst sample of each constraint with
-its parameter values, and plots of the distributions. It writes ``robust.md``,
-``robust.json``, ``robust_samples.csv``, ``robust_metrics.png`` and
-``robust_parameters.png``.
+its parameter values, and plots of the distributions. It writes the report as
+``robust.md`` and a self-contained ``robust.html`` (its figures in
+``figures/robust_metrics.png`` and ``figures/robust_parameters.png``), and
+``robust.json`` and ``robust_samples.csv``.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ import numpy as np
 from objectives.specs import Assessment
 from tuner.errors import SpecError
 from tuner.problem import Problem
-from tuner.records import new_run_dir, write_csv, write_json, write_png, write_text
-from tuner.report import format_value
+from tuner.document import Block, Bullets, Figure, Heading, Paragraph, Table
+from tuner.records import new_run_dir, png_bytes, write_csv, write_json
+from tuner.report import format_value, write_document
 from tuner.uncertainty import EVALUATION
 
 __all__ = ["RobustResult", "robustness", "run_robust", "controllers_of"]
@@ -83,11 +85,9 @@ def run_robust(problem: Problem, controllers: list[tuple[Problem, dict[str, floa
     drawn = spec.uncertainty.sample(samples, spec.seed, EVALUATION)
     results = [robustness(p, v, label, drawn) for p, v, label in controllers]
     out = out if out is not None else new_run_dir(Path("results"), f"{spec.name}-robust")
-    write_text(out / "robust.md", _markdown(problem, results, drawn))
+    write_document(_blocks(problem, results, drawn), out, "robust")
     write_json(out / "robust.json", _summary(problem, results, drawn))
     write_csv(out / "robust_samples.csv", *_sample_table(results, drawn))
-    write_png(out / "robust_metrics.png", _metric_figure(results))
-    write_png(out / "robust_parameters.png", _parameter_figure(results, drawn))
     return results, out
 
 
@@ -138,42 +138,47 @@ def _sample_table(results: list[RobustResult],
     return header, rows
 
 
-def _markdown(problem: Problem, results: list[RobustResult],
-              drawn: dict[str, np.ndarray]) -> str:
+def _blocks(problem: Problem, results: list[RobustResult],
+            drawn: dict[str, np.ndarray]) -> list[Block]:
+    """The robustness report: the uncertain parameters, the fractions meeting every
+    constraint, the two figures, then each controller's constraints and worst cases."""
     spec = problem.spec
     n = len(next(iter(drawn.values())))
-    lines = [f"# {spec.name}: robustness on {n} sampled plants", "",
-             f"Drawn with seed {spec.seed}. Uncertain parameters:", ""]
+    uncertain = []
     for name, d in spec.uncertainty.parameters.items():
         text = (f"uniform on [{d.a:.4g}, {d.b:.4g}]" if d.kind == "uniform"
                 else f"{d.kind}, mean {d.a:.4g}, std {d.b:.4g}")
-        lines.append(f"- `{name}`: {text} (sampled {drawn[name].min():.4g} to "
-                     f"{drawn[name].max():.4g})")
-    lines += ["", "## Every constraint met", "",
-              "| Controller | Samples meeting every constraint | Samples where it falls |",
-              "|---|---|---|"]
-    for r in results:
-        lines.append(f"| {r.label} | {_percent(r.assessment.feasible.mean())} | "
-                     f"{_percent(r.assessment.fell.mean())} |")
-    lines += ["", "![constraint values over the samples](robust_metrics.png)", "",
-              "![worst relative margin against each parameter](robust_parameters.png)", ""]
+        uncertain.append(f"`{name}`: {text} (sampled {drawn[name].min():.4g} to "
+                         f"{drawn[name].max():.4g})")
+    blocks: list[Block] = [
+        Heading(1, f"{spec.name}: robustness on {n} sampled plants"),
+        Paragraph(f"Drawn with seed {spec.seed}. Uncertain parameters:"),
+        Bullets(tuple(uncertain)),
+        Heading(2, "Every constraint met"),
+        Table(("Controller", "Samples meeting every constraint", "Samples where it falls"),
+              tuple((r.label, _percent(r.assessment.feasible.mean()),
+                     _percent(r.assessment.fell.mean())) for r in results)),
+        Figure("robust_metrics", "Constraint values over the samples, one histogram per "
+               "constraint (dashed: its bound; falls left out).",
+               lambda: png_bytes(_metric_figure(results))),
+        Figure("robust_parameters", "Worst relative margin of each sample against each "
+               "uncertain parameter (x: falls).",
+               lambda: png_bytes(_parameter_figure(results, drawn)))]
     for r in results:
         a = r.assessment
         worst = r.worst()
-        lines += [f"## {r.label}: each constraint", "",
-                  "| Constraint | Bound | Met | Worst value | Worst sample | "
-                  + " | ".join(drawn) + " |",
-                  "|---|---|---|---|---|" + "---|" * len(drawn)]
+        rows = []
         for i, c in enumerate(a.constraints):
             w = worst[i]
             value = "fell" if a.fell[w] else format_value(float(a.values[w, i]))
-            lines.append(f"| {_constraint_name(c)} | ≤ {c.bound:g} | "
-                         f"{_percent(r.met[:, i].mean())} | {value} | {w} | "
-                         + " | ".join(f"{v[w]:.4g}" for v in drawn.values()) + " |")
-        lines.append("")
-    lines += ["A sample on which the plant falls meets no constraint. Every sample's "
-              "values are in `robust_samples.csv`.", ""]
-    return "\n".join(lines)
+            rows.append((_constraint_name(c), f"≤ {c.bound:g}", _percent(r.met[:, i].mean()),
+                         value, str(w), *(f"{v[w]:.4g}" for v in drawn.values())))
+        blocks += [Heading(2, f"{r.label}: each constraint"),
+                   Table(("Constraint", "Bound", "Met", "Worst value", "Worst sample",
+                          *drawn), tuple(rows))]
+    blocks.append(Paragraph("A sample on which the plant falls meets no constraint. Every "
+                            "sample's values are in `robust_samples.csv`."))
+    return blocks
 
 
 def _percent(fraction: float) -> str:
