@@ -152,7 +152,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
                      pool, journal)
     check_lines = journal.start.check
     tuned = evaluate_outcome(problem, found.best, "tuned")
-    designed, baselines = baseline_outcomes(problem, out, args.spec or journal.start.source)
+    # an interrupted run writes its records at once: no baselines to design first
+    designed, baselines = ([], []) if found.interrupted else baseline_outcomes(
+        problem, out, args.spec or journal.start.source)
     outcomes = designed + reference_outcomes(problem) + [tuned]
     stability = stability_record(problem, found.best)
     lqr = cost_ratios(problem, found.best) if problem.spec.baselines.lqr else None
@@ -363,10 +365,10 @@ def cmd_pareto(args: argparse.Namespace) -> int:
 
 def _print_baselines(entries: list[dict], outcomes: list) -> None:
     """One line per baseline of ``baselines.report``: its constraints met, or why it has none."""
-    scored = iter(outcomes)
+    scored = {o.label: o.assessment for o in outcomes}
     for entry in entries:
         if entry["scored"]:
-            a = next(scored).assessment
+            a = scored[entry["label"]]
             print(f"  baseline {entry['label']}: {int(a.passed[0].sum())}/{a.passed.shape[1]} "
                   f"constraints met, loss {a.loss[0]:.6g} ({entry['gains_file']})")
         else:
