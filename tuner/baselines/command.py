@@ -4,8 +4,8 @@ The run folder gets ``gains.yaml`` (the same format ``tune`` writes, so ``tuner
 evaluate --gains`` scores it and a spec's ``baseline: {gains: ...}`` compares
 against it) and ``baseline.json`` (the method's findings, e.g. ultimate gains and
 periods, the LQR gain and bounds, and the design's stability check). A method
-that designs no loop (``lqr``, or a loop without an ultimate gain in each loop)
-writes only ``baseline.json``.
+that designs no loop (``lqr``; ``zn`` when no loop has an ultimate gain) writes
+only ``baseline.json``.
 """
 
 from __future__ import annotations
