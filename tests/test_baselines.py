@@ -91,6 +91,14 @@ def test_relay_estimates_the_ultimate_gain_on_the_nonlinear_simulation(third_ord
     assert found.gains["out.kp"] == pytest.approx(0.6 * entry["ultimate_gain"])
 
 
+def test_relay_measures_the_output_of_a_plant_whose_output_is_not_a_state() -> None:
+    # 1/(s+1)^3 as a transfer function: y is the last state of its realisation, not the first
+    problem = build(spec_module.load(ROOT / "configs" / "linear_third_order_pid.yaml"))
+    entry = design("relay", problem, dict(problem.values), np.zeros(3)).data["pid"]
+    assert entry["ultimate_gain"] == pytest.approx(KU, rel=0.05)
+    assert entry["ultimate_period_s"] == pytest.approx(TU, rel=0.03)
+
+
 def test_relay_reports_a_fall_instead_of_a_limit_cycle() -> None:
     problem = robot({"relay": {"duration": 5}})
     found = design("relay", problem, dict(problem.values), np.zeros(6))

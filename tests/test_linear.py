@@ -194,3 +194,17 @@ def test_a_jordan_block_on_the_unit_circle_counts_as_growing() -> None:
         poles = Poles(eig, 0.01, ("a", "b"), _defective(eig, vectors))
         assert poles.stable != grows
         assert poles.verdict == ("unstable" if grows else "marginal")
+
+
+def test_poles_of_a_plant_with_outputs_away_from_rest_match_python_control() -> None:
+    # the transfer-function plant held at y = 2 (x3 = 2, u = 2): each loop's reference is
+    # its output there, so the integrator rests; python-control's closed loop agrees
+    problem = build(spec_module.load(ROOT / "configs" / "linear_third_order_pid.yaml"))
+    values = with_gains(problem, ROOT / "configs" / "gains" / "linear_third_order_pid_tuned.yaml")
+    x = np.array([0.0, 0.0, 2.0])
+    poles = closed_loop_poles(problem, values, x)
+    lin = linearise(problem, x)
+    np.testing.assert_allclose(lin.C, [[0.0, 0.0, 1.0]])
+    oracle = closed_loop_system(problem, values, lin).poles()
+    nonzero = poles.z[np.abs(poles.z) > 1e-9]
+    np.testing.assert_allclose(np.sort(np.abs(nonzero)), np.sort(np.abs(oracle)), atol=1e-6)

@@ -39,7 +39,7 @@ import numpy as np
 from tuner.controllers.pid import PIDLoop
 from plants.contract import has_outputs, output_names, outputs
 from tuner.errors import SpecError
-from tuner.ops import casadi_ops
+from tuner.ops import NUMPY, casadi_ops
 from tuner.problem import Problem
 from tuner.rollout import closed_loop
 
@@ -308,10 +308,10 @@ def closed_loop_poles(problem: Problem, values: dict[str, float], x: np.ndarray,
     import casadi as ca
 
     plant = problem.plant if plant is None else plant
-    x, _ = equilibrium(plant, x)
+    x, u = equilibrium(plant, x)
     loop = closed_loop(problem, plant)
     p = np.array([values[name] for name in loop.names])
-    r = x[problem.measured]
+    r = outputs(plant, x[None], u[None], NUMPY)[0][problem.measured]
     substeps = problem.schedule.disturbances.shape[1]
     d = np.zeros((len(plant.disturbance_names), substeps))
     z0 = np.array(loop.initial(x, p, r)).ravel()

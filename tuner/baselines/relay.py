@@ -24,12 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from plants.contract import outputs
 from tuner.baselines import Design, designed_loops
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import RelayOptions
 from tuner.baselines.ziegler_nichols import zn_gains
 from tuner.linear import equilibrium
-from tuner.ops import Ops
+from tuner.ops import NUMPY, Ops
 from tuner.problem import Problem
 from tuner.simulate import Schedule, simulate
 
@@ -101,7 +102,7 @@ class Oscillation:
 def relay_experiment(problem: Problem, values: dict[str, float], x: np.ndarray,
                      info: LoopInfo, options: RelayOptions) -> Oscillation:
     """Simulate the relay in loop ``info`` (the others closed) and measure its limit cycle."""
-    x, _ = equilibrium(problem.plant, x)
+    x, u = equilibrium(problem.plant, x)
     controller = problem.controller
     relay = RelayLoop(info.name, options.amplitude, options.hysteresis, info.sign)
     loops = tuple(relay if j == info.index else loop for j, loop in enumerate(controller.loops))
@@ -110,7 +111,7 @@ def relay_experiment(problem: Problem, values: dict[str, float], x: np.ndarray,
     n = int(round(options.duration / dt))
     substeps = problem.schedule.disturbances.shape[1]
     t = np.arange(n + 1) * dt
-    r = x[problem.measured]
+    r = outputs(problem.plant, x[None], u[None], NUMPY)[0][problem.measured]
     schedule = Schedule(t, np.broadcast_to(r, (n + 1, 1, r.size)),
                         np.zeros((n, substeps, 1, len(problem.plant.disturbance_names))),
                         np.zeros(1, dtype=int))
@@ -119,7 +120,8 @@ def relay_experiment(problem: Problem, values: dict[str, float], x: np.ndarray,
     if np.isfinite(trace.failed_at[0]):
         return Oscillation(None, None, f"the plant failed at t = {trace.failed_at[0]:.3g} s "
                                        "under the relay")
-    y = trace.x[0, :, problem.measured[info.index]]
+    measured = trace.x if trace.y is None else trace.y   # the outputs, if not the states
+    y = measured[0, :, problem.measured[info.index]]
     position = _relay_positions(r[info.index] - y, options.hysteresis)
     switches = np.flatnonzero(np.diff(position) != 0) + 1
     late = switches[t[switches] >= t[-1] / 2]
