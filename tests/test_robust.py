@@ -177,6 +177,21 @@ def test_robust_config_tunes_and_robust_reads_the_run(tmp_path: Path) -> None:
     assert main(["robust", str(out), "--samples", "4"]) in (0, 1)
     report = json.loads((out / "robust.json").read_text())
     assert [c["label"] for c in report["controllers"]] == ["paper (Ziegler-Nichols)", "tuned"]
+    # the run's own report now shows the fractions, in Markdown and in the page alike
+    tuned = report["controllers"][1]
+    row = (f"| tuned | {100 * tuned['fraction_feasible']:.1f} % | "
+           f"{100 * tuned['fraction_fell']:.1f} % |")
+    markdown = (out / "report.md").read_text()
+    assert "## Robustness on 4 sampled plants" in markdown and row in markdown
+    first = tuned["constraints"][0]
+    assert (f"| {first['scenario']}.{first['signal']}.{first['metric']} | "
+            f"{100 * report['controllers'][0]['constraints'][0]['fraction_met']:.1f} % | "
+            f"{100 * first['fraction_met']:.1f} % |") in markdown
+    page = (out / "report.html").read_text()
+    assert "Robustness on 4 sampled plants</h2>" in page
+    assert f"<td>{100 * tuned['fraction_feasible']:.1f} %</td>" in page
+    assert markdown.count("](figures/robust_") == 2
+    assert page.count('src="data:image/png;base64,') == markdown.count("](figures/")
     assert main(["robust", str(NOMINAL), "--gains", str(TUNED)]) == 2  # no uncertainty
 
 

@@ -330,6 +330,10 @@ def cmd_robust(args: argparse.Namespace) -> int:
     samples = args.samples if args.samples is not None else (
         problem.spec.uncertainty.samples if problem.spec.uncertainty else 0)
     results, out = run_robust(problem, controllers, samples, Path(args.out) if args.out else out)
+    if out == Path(args.target):   # into the run: its report shows the fractions too
+        from tuner.report import write_report
+
+        write_report([out], out)
     for r in results:
         print(f"  {r.label}: meets every constraint on {100 * r.assessment.feasible.mean():.1f} % "
               f"of {samples} sampled plants, falls on {100 * r.assessment.fell.mean():.1f} %")

@@ -45,8 +45,10 @@ from tuner.rollout import closed_loop
 
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
-    "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles", "pid_transfer",
-    "pid_loops", "mixing_matrix", "sampled_plant", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
+    "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles",
+    "pid_transfer", "pid_loops", "mixing_matrix", "sampled_plant", "closed_loop_system",
+    "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability",
+    "variations_of",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.

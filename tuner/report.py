@@ -22,7 +22,7 @@ from tuner.problem import REPORT_METRICS
 from tuner.records import write_bytes, write_text
 from tuner.runs import Comparison, ControllerRecord, compare_runs
 
-__all__ = ["report_blocks", "write_report", "write_document", "format_value"]
+__all__ = ["report_blocks", "write_report", "write_document", "format_value", "percent"]
 
 _TITLES = {
     "rise_time": "Rise time (s)", "settling_time": "Settling time (s)",
@@ -124,6 +124,7 @@ def report_blocks(comparison: Comparison) -> list[Block]:
                        Bullets(tuple(f"{name}: cost {r['cost']:.4g}, LQR bound "
                                      f"{r['lqr_bound']:.4g}, ratio {r['ratio']:.3g}"
                                      for name, r in ratios.items()))]
+    blocks += _robust_blocks(comparison)
     blocks += _fuzzy_blocks(comparison)
     blocks += _gains_table(controllers)
     blocks += [Heading(2, "Run")]
@@ -225,6 +226,50 @@ def _constraints_table(comparison: Comparison) -> list[Block]:
             Paragraph("Each constraint's value, whether it is met, and its margin (bound "
                       "minus value, in the metric's unit; negative: violated)."),
             Table(("Constraint", "Bound", *(c.label for c in comparison.controllers)), rows)]
+
+
+def _robust_blocks(comparison: Comparison) -> list[Block]:
+    """Per run that ``tuner robust RUN`` checked: its fractions and figures (``robust.json``,
+    ``figures/robust_*.png``)."""
+    out: list[Block] = []
+    several = len(comparison.runs) > 1
+    for index, run in enumerate(comparison.runs):
+        record = run.robust
+        if record is None:
+            continue
+        checked = record["controllers"]
+        met = {c["label"]: {f"{k['scenario']}.{k['signal']}.{k['metric']}": k["fraction_met"]
+                            for k in c["constraints"]} for c in checked}
+        names = list(met[checked[-1]["label"]])
+        uncertain = ", ".join(f"`{n}`" for n in record["parameters"])
+        out += [Heading(2, f"Robustness on {record['samples']} sampled plants"
+                           + (f" ({run.name})" if several else "")),
+                Paragraph(f"From `tuner robust`: each controller on plants drawn from the "
+                          f"spec's uncertainty ({uncertain}; seed {record['seed']}). A sample "
+                          "on which the plant falls meets no constraint; the worst cases are "
+                          "in `robust.md`."),
+                Table(("Controller", "Samples meeting every constraint",
+                       "Samples where it falls"),
+                      tuple((c["label"], percent(c["fraction_feasible"]),
+                             percent(c["fraction_fell"])) for c in checked)),
+                Table(("Constraint met on", *(c["label"] for c in checked)),
+                      tuple((name, *(percent(met[c["label"]][name])
+                                     if name in met[c["label"]] else "" for c in checked))
+                            for name in names))]
+        for name, caption in (("robust_metrics", "Constraint values over the sampled plants "
+                               "(dashed: the bound; falls left out)."),
+                              ("robust_parameters", "Worst relative margin of each sample "
+                               "against each uncertain parameter (x: falls).")):
+            png = run.path / "figures" / f"{name}.png"
+            if png.is_file():
+                out.append(Figure(f"{name}_{index}" if several else name, caption,
+                                  png.read_bytes))
+    return out
+
+
+def percent(fraction: float) -> str:
+    """A fraction as a percentage with one decimal: ``57.0 %``."""
+    return f"{100 * fraction:.1f} %"
 
 
 def _fuzzy_blocks(comparison: Comparison) -> list[Block]:

@@ -22,7 +22,7 @@ from tuner.errors import SpecError
 from tuner.problem import Problem
 from tuner.document import Block, Bullets, Figure, Heading, Paragraph, Table
 from tuner.records import new_run_dir, png_bytes, write_csv, write_json
-from tuner.report import format_value, write_document
+from tuner.report import format_value, percent, write_document
 from tuner.uncertainty import EVALUATION
 
 __all__ = ["RobustResult", "robustness", "run_robust", "controllers_of"]
@@ -156,8 +156,8 @@ def _blocks(problem: Problem, results: list[RobustResult],
         Bullets(tuple(uncertain)),
         Heading(2, "Every constraint met"),
         Table(("Controller", "Samples meeting every constraint", "Samples where it falls"),
-              tuple((r.label, _percent(r.assessment.feasible.mean()),
-                     _percent(r.assessment.fell.mean())) for r in results)),
+              tuple((r.label, percent(r.assessment.feasible.mean()),
+                     percent(r.assessment.fell.mean())) for r in results)),
         Figure("robust_metrics", "Constraint values over the samples, one histogram per "
                "constraint (dashed: its bound; falls left out).",
                lambda: png_bytes(_metric_figure(results))),
@@ -171,18 +171,15 @@ def _blocks(problem: Problem, results: list[RobustResult],
         for i, c in enumerate(a.constraints):
             w = worst[i]
             value = "fell" if a.fell[w] else format_value(float(a.values[w, i]))
-            rows.append((_constraint_name(c), f"≤ {c.bound:g}", _percent(r.met[:, i].mean()),
-                         value, str(w), *(f"{v[w]:.4g}" for v in drawn.values())))
+            rows.append((_constraint_name(c), f"≤ {c.bound:g}",
+                         percent(r.met[:, i].mean()), value, str(w),
+                         *(f"{v[w]:.4g}" for v in drawn.values())))
         blocks += [Heading(2, f"{r.label}: each constraint"),
                    Table(("Constraint", "Bound", "Met", "Worst value", "Worst sample",
                           *drawn), tuple(rows))]
     blocks.append(Paragraph("A sample on which the plant falls meets no constraint. Every "
                             "sample's values are in `robust_samples.csv`."))
     return blocks
-
-
-def _percent(fraction: float) -> str:
-    return f"{100 * fraction:.1f} %"
 
 
 # --- figures ----------------------------------------------------------------------------

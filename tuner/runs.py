@@ -180,12 +180,14 @@ class ControllerRecord:
 
 @dataclass(frozen=True, eq=False)
 class RunRecord:
-    """A run directory read back: ``summary.json``, the history, the resolved spec."""
+    """A run directory read back: ``summary.json``, the history, the resolved spec, and
+    ``robust.json`` when ``tuner robust RUN`` has checked it (else None)."""
 
     path: Path
     summary: dict[str, Any]
     description: str
     history: tuple[dict[str, Any], ...]
+    robust: dict[str, Any] | None
 
     @property
     def name(self) -> str:
@@ -245,7 +247,9 @@ def read_run(path: Path) -> RunRecord:
     history_file = path / "history.jsonl"
     history = tuple(json.loads(line) for line in history_file.read_text().splitlines()
                     if line.strip()) if history_file.is_file() else ()
-    return RunRecord(path, summary, spec.get("description", ""), history)
+    robust_file = path / "robust.json"
+    robust = json.loads(robust_file.read_text()) if robust_file.is_file() else None
+    return RunRecord(path, summary, spec.get("description", ""), history, robust)
 
 
 def _controllers(run: RunRecord) -> list[ControllerRecord]:

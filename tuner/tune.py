@@ -34,8 +34,8 @@ from tuner.runs import report_records, write_metrics
 from tuner.space import Space
 from tuner.spec import Spec, StageSpec, load, read_gains_file
 
-__all__ = ["TuneResult", "tune", "first_feasible", "write_records", "reference_outcomes", "reference_controllers",
-           "write_spec", "trace_tags", "SIGN_CONVENTION"]
+__all__ = ["TuneResult", "tune", "first_feasible", "write_records", "reference_outcomes",
+           "reference_controllers", "write_spec", "trace_tags", "SIGN_CONVENTION"]
 
 SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
                    "mix.<input>.<loop> is the weight of a loop's output in a plant input.")
