@@ -94,8 +94,12 @@ def test_robust_fractions_match_independent_simulations(tmp_path: Path, capsys) 
     with (out / "robust_samples.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 10 and report["samples"] == 10
-    for name in ("robust.md", "robust_metrics.png", "robust_parameters.png"):
+    for name in ("robust.md", "figures/robust_metrics.png", "figures/robust_parameters.png"):
         assert (out / name).stat().st_size > 0
+    page = (out / "robust.html").read_text()   # the same report, its figures embedded
+    assert page.count('src="data:image/png;base64,') == 2
+    assert "<th>Samples meeting every constraint</th>" in page
+    assert "(figures/robust_metrics.png)" in (out / "robust.md").read_text()
     labels = [c["label"] for c in report["controllers"]]
     assert labels == ["paper (Ziegler-Nichols)", "balancing_robot_pid_tuned"]
     tuned = report["controllers"][1]
@@ -173,6 +177,21 @@ def test_robust_config_tunes_and_robust_reads_the_run(tmp_path: Path) -> None:
     assert main(["robust", str(out), "--samples", "4"]) in (0, 1)
     report = json.loads((out / "robust.json").read_text())
     assert [c["label"] for c in report["controllers"]] == ["paper (Ziegler-Nichols)", "tuned"]
+    # the run's own report now shows the fractions, in Markdown and in the page alike
+    tuned = report["controllers"][1]
+    row = (f"| tuned | {100 * tuned['fraction_feasible']:.1f} % | "
+           f"{100 * tuned['fraction_fell']:.1f} % |")
+    markdown = (out / "report.md").read_text()
+    assert "## Robustness on 4 sampled plants" in markdown and row in markdown
+    first = tuned["constraints"][0]
+    assert (f"| {first['scenario']}.{first['signal']}.{first['metric']} | "
+            f"{100 * report['controllers'][0]['constraints'][0]['fraction_met']:.1f} % | "
+            f"{100 * first['fraction_met']:.1f} % |") in markdown
+    page = (out / "report.html").read_text()
+    assert "Robustness on 4 sampled plants</h2>" in page
+    assert f"<td>{100 * tuned['fraction_feasible']:.1f} %</td>" in page
+    assert markdown.count("](figures/robust_") == 2
+    assert page.count('src="data:image/png;base64,') == markdown.count("](figures/")
     assert main(["robust", str(NOMINAL), "--gains", str(TUNED)]) == 2  # no uncertainty
 
 

@@ -131,7 +131,8 @@ class SampledLoop:
 
 
 def sampled_loop(problem: Any, fixed: dict[str, float], plant: Any | None = None,
-                 plant_names: Sequence[str] = (), x: np.ndarray | None = None) -> SampledLoop:
+                 plant_names: Sequence[str] = (), x: np.ndarray | None = None,
+                 u: np.ndarray | None = None) -> SampledLoop:
     """The ``SampledLoop`` of ``problem`` at the operating state ``x``.
 
     Parameters
@@ -147,22 +148,28 @@ def sampled_loop(problem: Any, fixed: dict[str, float], plant: Any | None = None
         Its parameters (float fields) left free as ``q``.
     x
         ``(n,)`` operating state, state units (default every state 0); the loops'
-        references are its measurements.
+        references are the plant's outputs there.
+    u
+        ``(m,)`` input that holds ``x``, input units (default 0), read by plants whose
+        outputs depend on it.
     """
     import casadi as ca
 
+    from plants.contract import outputs
+    from tuner.ops import NUMPY
     from tuner.rollout import closed_loop
 
     plant_names = tuple(plant_names)
     q = ca.SX.sym("q", len(plant_names))
     plant = problem.plant if plant is None else plant
+    x = np.zeros(len(plant.state_names)) if x is None else np.asarray(x, dtype=float)
+    u = np.zeros(len(plant.input_names)) if u is None else np.asarray(u, dtype=float)
+    r = np.asarray(outputs(plant, x[None], u[None], NUMPY))[0][problem.measured]
     plant = dataclasses.replace(plant, **{n: q[i] for i, n in enumerate(plant_names)})
     loop = closed_loop(problem, plant, q)
     names = tuple(n for n in loop.names if n not in fixed)
     p = ca.SX.sym("p", len(names))
     values = ca.vertcat(*[fixed[n] if n in fixed else p[names.index(n)] for n in loop.names])
-    x = np.zeros(len(plant.state_names)) if x is None else np.asarray(x, dtype=float)
-    r = x[problem.measured]
     substeps = problem.schedule.disturbances.shape[1]
     d = np.zeros((len(plant.disturbance_names), substeps))
     z0 = loop.initial(x, values, r, q)

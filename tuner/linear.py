@@ -39,7 +39,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from tuner.controllers.pid import PIDLoop
-from plants.contract import has_outputs
+from plants.contract import has_outputs, output_names, outputs
 from tuner.errors import SpecError
 from tuner.fixed_point import NEWTON_STEPS, RESIDUAL, sampled_loop
 from tuner.ops import casadi_ops
@@ -47,8 +47,10 @@ from tuner.problem import Problem
 
 __all__ = [
     "UNIT_CIRCLE", "Linearisation", "Poles", "LoopMargins", "StabilityCheck",
-    "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles", "pid_transfer",
-    "pid_loops", "mixing_matrix", "closed_loop_system", "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability", "variations_of",
+    "equilibrium", "linearise", "operating_state", "operating_point", "closed_loop_poles",
+    "pid_transfer", "pid_loops", "mixing_matrix", "sampled_plant", "closed_loop_system",
+    "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability",
+    "variations_of",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.
@@ -101,6 +103,16 @@ def _plant_function(plant: Any) -> Any:
     f = plant.dynamics(x, u, d, casadi_ops())
     return ca.Function("f", [x, u, d], [f, ca.jacobian(f, x), ca.jacobian(f, u),
                                          ca.jacobian(f, d)])
+
+
+def _output_function(plant: Any) -> Any:
+    """CasADi ``(x, u) -> (dy/dx, dy/du)`` of the plant's outputs (its states if it has none)."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", len(plant.state_names))
+    u = ca.SX.sym("u", len(plant.input_names))
+    y = outputs(plant, x, u, casadi_ops())
+    return ca.Function("y", [x, u], [ca.jacobian(y, x), ca.jacobian(y, u)])
 
 
 def _gauss_newton(residual: Any, v: np.ndarray) -> tuple[np.ndarray, float]:
@@ -211,11 +223,10 @@ def linearise(problem: Problem, x: np.ndarray, plant: Any | None = None) -> Line
     x, u = equilibrium(plant, x)
     _, a, b, e = (np.array(m) for m in _plant_function(plant)(
         x, u, np.zeros(len(plant.disturbance_names))))
-    c = np.eye(len(x))[problem.measured]
-    d = np.zeros((len(problem.measured), len(u)))
+    c, d = (np.array(m)[problem.measured] for m in _output_function(plant)(x, u))
     return Linearisation(a, b, e, c, d, x, u, tuple(plant.state_names),
                          tuple(plant.input_names), tuple(plant.disturbance_names),
-                         tuple(plant.state_names[i] for i in problem.measured))
+                         tuple(output_names(plant)[i] for i in problem.measured))
 
 
 # --- closed-loop poles ----------------------------------------------------------------
@@ -323,8 +334,8 @@ def closed_loop_poles(problem: Problem, values: dict[str, float], x: np.ndarray,
         The plant (default: the problem's), e.g. a parameter variant.
     """
     plant = problem.plant if plant is None else plant
-    x, _ = equilibrium(plant, x)
-    sampled = sampled_loop(problem, values, plant, (), x)
+    x, u = equilibrium(plant, x)
+    sampled = sampled_loop(problem, values, plant, (), x, u)
     found = sampled.fixed_points(np.zeros((0, 1)), np.zeros((0, 1)))
     if not found.found[0]:
         raise SpecError("operating point", f"the closed loop has no equilibrium near it "
@@ -367,13 +378,20 @@ def pid_transfer(loop: PIDLoop, values: dict[str, float]) -> Any:
     ``C(z) = kp + ki dt / (z - 1) + kd (z - 1) / ((tf + dt) z - tf)``: forward-Euler
     integral over earlier samples, backward-Euler filtered derivative (time constant
     ``tf``, s). Output limits and anti-windup are nonlinear and left out.
+
+    Realised in state space (python-control ``StateSpace``) with the two states
+    the loop keeps, its error sum ``s`` and its filter state ``f``: ``s+ = s + e``
+    gives ``ki dt / (z - 1)``, and with ``a = tf + dt``, ``p = tf / a``, ``f+ = p f + e``
+    and ``(kd / a) ((p - 1) f + e)`` give ``kd (z - 1) / (a z - tf)``.
     """
     import control
 
     kp, ki, kd = (values[name] for name in loop.parameter_names)
     dt, tf = loop.dt, loop.derivative_filter
-    return (control.tf([kp], [1.0], dt) + control.tf([ki * dt], [1.0, -1.0], dt)
-            + control.tf([kd, -kd], [tf + dt, -tf], dt))
+    a = tf + dt
+    pole = tf / a
+    return control.ss([[1.0, 0.0], [0.0, pole]], [[1.0], [1.0]],
+                      [[ki * dt, kd * (pole - 1) / a]], [[kp + kd / a]], dt)
 
 
 def pid_loops(problem: Problem) -> tuple[PIDLoop, ...]:
@@ -398,7 +416,7 @@ def mixing_matrix(problem: Problem, values: dict[str, float]) -> np.ndarray:
     return out
 
 
-def _sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
+def sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
     """The ZOH-sampled plant from the loops' outputs (through the mixing) to their measurements."""
     import control
 
@@ -407,17 +425,20 @@ def _sampled_plant(problem: Problem, values: dict[str, float], lin: Linearisatio
     return plant * mixing_matrix(problem, values)
 
 
-def closed_loop_system(problem: Problem, values: dict[str, float], lin: Linearisation) -> Any:
+def closed_loop_system(problem: Problem, values: dict[str, float], lin: Linearisation,
+                       forward: Any | None = None) -> Any:
     """The linear sampled closed loop of every PID loop (python-control ``StateSpace``).
 
     Built from the transfer functions alone, it is an independent account of the
-    poles ``closed_loop_poles`` finds from the rollout's Jacobian.
+    poles ``closed_loop_poles`` finds from the rollout's Jacobian. ``forward`` is
+    ``sampled_plant(problem, values, lin)`` when the caller already has it (it
+    depends only on the mixing weights, not on the loops' gains).
     """
     import control
 
-    controllers = [control.ss(pid_transfer(loop, values)) for loop in pid_loops(problem)]
-    return control.feedback(_sampled_plant(problem, values, lin), control.append(*controllers),
-                            sign=-1)
+    forward = sampled_plant(problem, values, lin) if forward is None else forward
+    controllers = [pid_transfer(loop, values) for loop in pid_loops(problem)]
+    return control.feedback(forward, control.append(*controllers), sign=-1)
 
 
 def loop_transfers(problem: Problem, values: dict[str, float],
@@ -432,7 +453,7 @@ def loop_transfers(problem: Problem, values: dict[str, float],
 
     loops = pid_loops(problem)
     dt = problem.controller.dt
-    forward = _sampled_plant(problem, values, lin)
+    forward = sampled_plant(problem, values, lin)
     controllers = [pid_transfer(loop, values) for loop in loops]
     out = []
     for j in range(len(loops)):

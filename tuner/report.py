@@ -22,7 +22,7 @@ from tuner.problem import REPORT_METRICS
 from tuner.records import write_bytes, write_text
 from tuner.runs import Comparison, ControllerRecord, compare_runs
 
-__all__ = ["report_blocks", "write_report", "format_value"]
+__all__ = ["report_blocks", "write_report", "write_document", "format_value", "percent"]
 
 _TITLES = {
     "rise_time": "Rise time (s)", "settling_time": "Settling time (s)",
@@ -47,14 +47,19 @@ def write_report(runs: list[Path], out: Path) -> Path:
 
     Reads only the runs' records. Returns the path of ``report.html``.
     """
-    blocks = report_blocks(compare_runs(runs))
+    return write_document(report_blocks(compare_runs(runs)), out, "report")
+
+
+def write_document(blocks: list[Block], out: Path, stem: str) -> Path:
+    """Write ``blocks`` as ``<stem>.md`` and the self-contained ``<stem>.html`` into ``out``,
+    each figure drawn once into ``figures/<name>.png``. Returns the path of the HTML page."""
     images = {}
     for block in blocks:
         if isinstance(block, Figure):
             images[block.name] = block.draw()
             write_bytes(out / "figures" / f"{block.name}.png", images[block.name])
-    write_text(out / "report.md", markdown(blocks))
-    html = out / "report.html"
+    write_text(out / f"{stem}.md", markdown(blocks))
+    html = out / f"{stem}.html"
     write_text(html, html_page(blocks, images))
     return html
 
@@ -70,12 +75,18 @@ def report_blocks(comparison: Comparison) -> list[Block]:
     for note in dict.fromkeys(r.summary.get("plant_note") for r in comparison.runs):
         if note:
             blocks.append(Paragraph(f"**Plant parameters.** {note}"))
-    blocks += [Heading(2, "Verdict"), Bullets(tuple(_verdict(c) for c in controllers))]
+    unscored = tuple(f"**{b['label']}**: not designed, so not scored (why: see Classical "
+                     "baselines)."
+                     for run in comparison.runs for b in run.summary.get("baselines") or ()
+                     if not b["scored"])
+    blocks += [Heading(2, "Verdict"),
+               Bullets(unscored + tuple(_verdict(c) for c in controllers))]
     for run in comparison.runs:
         if run.summary.get("check"):
             where = f" of {run.name}" if len(comparison.runs) > 1 else ""
             blocks += [Heading(2, f"Feasibility check{where} (any controller, same actuator "
                                   "limits)"), Bullets(tuple(run.summary["check"]))]
+    blocks += _baselines_blocks(comparison)
     for index, sc in enumerate(comparison.scenarios):
         blocks += [Heading(2, f"Scenario `{sc['name']}` ({sc['duration']:g} s)"),
                    Figure(f"responses_{sc['name']}",
@@ -113,6 +124,7 @@ def report_blocks(comparison: Comparison) -> list[Block]:
                        Bullets(tuple(f"{name}: cost {r['cost']:.4g}, LQR bound "
                                      f"{r['lqr_bound']:.4g}, ratio {r['ratio']:.3g}"
                                      for name, r in ratios.items()))]
+    blocks += _robust_blocks(comparison)
     blocks += _fuzzy_blocks(comparison)
     blocks += _gains_table(controllers)
     blocks += [Heading(2, "Run")]
@@ -136,7 +148,35 @@ def _verdict(c: ControllerRecord) -> str:
     state = "meets every constraint" if c.summary["feasible"] else (
         f"fails: falls ({', '.join(fell)})" if fell else
         f"fails {total - met} of {total} constraints")
-    return f"**{c.label}**: {state} ({met}/{total} constraints met)."
+    return f"**{c.label}**: {state} ({met}/{total} constraints met, loss {c.summary['loss']:.4g})."
+
+
+def _baselines_blocks(comparison: Comparison) -> list[Block]:
+    """Per run with ``baselines.report``: how each classical baseline was designed."""
+    out: list[Block] = []
+    for run in comparison.runs:
+        entries = run.summary.get("baselines") or ()
+        if not entries:
+            continue
+        where = f" ({run.name})" if len(comparison.runs) > 1 else ""
+        items = []
+        for b in entries:
+            if b["scored"]:
+                found = "; ".join(b["lines"] + [f"linear stability, {line}"
+                                                for line in b["stability"]])
+                items.append(f"**{b['label']}**: `{b['gains_file']}`, from `{b['command']}`: "
+                             f"{found}")
+            else:
+                items.append(f"**{b['label']}**: not designed, so not scored: {b['reason']}")
+        out += [Heading(2, f"Classical baselines{where}"),
+                Paragraph("Designed by `tuner baseline` from the spec's values at rest, each "
+                          "loop with the others closed, and scored like `tuner evaluate` "
+                          "(the same scenarios, metrics and bounds); their columns come "
+                          "before the spec's baseline and the tuned controller. The loss is "
+                          "the cost when every constraint is met, above 1e7 when not "
+                          "(see README, Loss)."),
+                Bullets(tuple(items))]
+    return out
 
 
 def _scenario_tables(sc: dict, controllers: tuple[ControllerRecord, ...]) -> list[Block]:
@@ -186,6 +226,50 @@ def _constraints_table(comparison: Comparison) -> list[Block]:
             Paragraph("Each constraint's value, whether it is met, and its margin (bound "
                       "minus value, in the metric's unit; negative: violated)."),
             Table(("Constraint", "Bound", *(c.label for c in comparison.controllers)), rows)]
+
+
+def _robust_blocks(comparison: Comparison) -> list[Block]:
+    """Per run that ``tuner robust RUN`` checked: its fractions and figures (``robust.json``,
+    ``figures/robust_*.png``)."""
+    out: list[Block] = []
+    several = len(comparison.runs) > 1
+    for index, run in enumerate(comparison.runs):
+        record = run.robust
+        if record is None:
+            continue
+        checked = record["controllers"]
+        met = {c["label"]: {f"{k['scenario']}.{k['signal']}.{k['metric']}": k["fraction_met"]
+                            for k in c["constraints"]} for c in checked}
+        names = list(met[checked[-1]["label"]])
+        uncertain = ", ".join(f"`{n}`" for n in record["parameters"])
+        out += [Heading(2, f"Robustness on {record['samples']} sampled plants"
+                           + (f" ({run.name})" if several else "")),
+                Paragraph(f"From `tuner robust`: each controller on plants drawn from the "
+                          f"spec's uncertainty ({uncertain}; seed {record['seed']}). A sample "
+                          "on which the plant falls meets no constraint; the worst cases are "
+                          "in `robust.md`."),
+                Table(("Controller", "Samples meeting every constraint",
+                       "Samples where it falls"),
+                      tuple((c["label"], percent(c["fraction_feasible"]),
+                             percent(c["fraction_fell"])) for c in checked)),
+                Table(("Constraint met on", *(c["label"] for c in checked)),
+                      tuple((name, *(percent(met[c["label"]][name])
+                                     if name in met[c["label"]] else "" for c in checked))
+                            for name in names))]
+        for name, caption in (("robust_metrics", "Constraint values over the sampled plants "
+                               "(dashed: the bound; falls left out)."),
+                              ("robust_parameters", "Worst relative margin of each sample "
+                               "against each uncertain parameter (x: falls).")):
+            png = run.path / "figures" / f"{name}.png"
+            if png.is_file():
+                out.append(Figure(f"{name}_{index}" if several else name, caption,
+                                  png.read_bytes))
+    return out
+
+
+def percent(fraction: float) -> str:
+    """A fraction as a percentage with one decimal: ``57.0 %``."""
+    return f"{100 * fraction:.1f} %"
 
 
 def _fuzzy_blocks(comparison: Comparison) -> list[Block]:

@@ -147,7 +147,7 @@ def screen(problem: Any) -> Screen | None:
         return None
     x = operating_state(problem)
     try:
-        equilibrium(problem.plant, x)
+        _, u = equilibrium(problem.plant, x)
     except SpecError:
         return None
     variations = variations_of(problem)
@@ -161,7 +161,7 @@ def screen(problem: Any) -> Screen | None:
         plants.append(variant)
     varied = sorted({name for params in variations for name in params})
     fixed = {n: v for n, v in problem.values.items() if n not in problem.space.names}
-    loop = sampled_loop(problem, fixed, problem.plant, varied, x)
+    loop = sampled_loop(problem, fixed, problem.plant, varied, x, u)
     return Screen(loop, np.array([[getattr(plant, n) for plant in plants] for n in varied],
                                  dtype=float).reshape(len(varied), len(plants)))
 

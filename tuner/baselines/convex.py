@@ -37,11 +37,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tuner.baselines import Design
+from tuner.baselines import Design, designed_loops
 from tuner.baselines.loop_info import LoopInfo, loop_infos
 from tuner.baselines.options import ConvexOptions
 from tuner.linear import (UNIT_CIRCLE, closed_loop_poles, closed_loop_system, frequency_grid,
-                          linearise, loop_transfers)
+                          linearise, loop_transfers, sampled_plant)
 from tuner.problem import Problem
 from tuner.values import Tunable
 
@@ -159,8 +159,10 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
     options = problem.spec.baselines.convex
     gains = dict(values)
     lines, data = [], {}
+    forward = sampled_plant(problem, gains, lin)   # the gains designed here leave it as it is
+
     def stable(changes: dict[str, float]) -> bool:
-        poles = closed_loop_system(problem, {**gains, **changes}, lin).poles()
+        poles = closed_loop_system(problem, {**gains, **changes}, lin, forward).poles()
         return bool(np.all(np.abs(poles) <= 1.0 + UNIT_CIRCLE))
 
     for info in loop_infos(problem, gains):
@@ -170,4 +172,5 @@ def design(problem: Problem, values: dict[str, float], x: np.ndarray) -> Design:
         lines.append(f"{info.name}: {account}")
         data[info.name] = {"gains": new, "account": account}
     return Design("convex", gains, tuple(lines), data,
-                  complete=not any("cannot be met" in line for line in lines))
+                  complete=not any("cannot be met" in line for line in lines),
+                  designed=designed_loops(data))
