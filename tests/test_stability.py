@@ -72,10 +72,10 @@ def test_an_integral_that_never_feeds_back_drifts_without_making_the_loop_unstab
     assert nominal.verdict == loaded.verdict == "marginal" and check.stable
     assert loaded.drifting == (("out[0]", pytest.approx(load / (1 + kp))),)
     assert nominal.drifting == ()
-    # the load does not change a linear loop's poles: python-control's (which drops the
-    # unread integrator), plus z = 1 for that integrator; z = 0 is the derivative input
-    # the rollout holds
-    oracle = np.append(_loop_poles(problem, values), 1.0)
+    # the load does not change a linear loop's poles: python-control's (its state-space
+    # PID keeps the unread integrator, z = 1); z = 0 is the derivative input the rollout
+    # holds
+    oracle = _loop_poles(problem, values)
     for poles in (nominal, loaded):
         nonzero = poles.z[np.abs(poles.z) > 1e-9]
         np.testing.assert_allclose(np.sort(np.abs(nonzero)), np.sort(np.abs(oracle)),
