@@ -7,7 +7,9 @@ a signal and its reference over the metric's window, ``u`` and ``v`` the applied
 input and the command before the actuator limits, ``tau`` ``(N,)`` the times from
 the window's start, s. The quantities are as in ``objectives.metrics``: ``y0``,
 ``rf``, ``delta = rf - y0``, ``s = sign(delta)``, ``scale`` (the spec's, else
-``|delta|``), ``e = r - y``.
+``|delta|``), ``e = r - y``. A response whose ``target`` is ``"final"`` (a lean
+held against a steady push) is measured against its own last value instead of
+``r``, as ``objectives.specs.Channel.metric`` measures it.
 
 Three smoothings, each a dimensionless fraction of the quantity's scale:
 
@@ -107,6 +109,12 @@ def _trapezoid(tau: np.ndarray, f: Any) -> Any:
     return dt * (ca.sum2(f) - 0.5 * (f[0] + f[f.numel() - 1]))
 
 
+def _target(y: Any, r: Any, target: str) -> Any:
+    """What the response ``y`` settles to: ``r``, or for ``target="final"`` its last value
+    at every sample."""
+    return ca.repmat(y[y.numel() - 1], 1, y.numel()) if target == "final" else r
+
+
 def _response_quantities(y: Any, r: Any, scale: float | None) -> tuple[Any, Any, Any, Any]:
     """``rf``, ``delta``, ``s`` and the scale of a response."""
     rf = r[r.numel() - 1]
@@ -116,8 +124,12 @@ def _response_quantities(y: Any, r: Any, scale: float | None) -> tuple[Any, Any,
 
 
 def response_value(metric: str, tau: np.ndarray, y: Any, r: Any, scale: float | None,
-                   smoothing: Smoothing) -> Any:
-    """The smooth value of a response metric, in the metric's unit (see the module)."""
+                   smoothing: Smoothing, target: str = "reference") -> Any:
+    """The smooth value of a response metric, in the metric's unit (see the module).
+
+    ``target`` is ``"reference"`` (settle to ``r``) or ``"final"`` (to ``y``'s last value).
+    """
+    r = _target(y, r, target)
     rf, _, s, unit = _response_quantities(y, r, scale)
     t, a = smoothing.temperature, smoothing.abs_smoothing
     e = r - y
@@ -156,8 +168,11 @@ def input_value(metric: str, tau: np.ndarray, u: Any, v: Any, limits: tuple[floa
 
 
 def response_constraint(metric: str, bound: float, tau: np.ndarray, y: Any, r: Any,
-                        scale: float | None, band: float, smoothing: Smoothing) -> Any:
-    """``g`` with ``g <= 0`` the smooth form of ``metric(y) <= bound`` (see the module)."""
+                        scale: float | None, band: float, smoothing: Smoothing,
+                        target: str = "reference") -> Any:
+    """``g`` with ``g <= 0`` the smooth form of ``metric(y) <= bound`` (see the module);
+    ``target`` as for `response_value`."""
+    r = _target(y, r, target)
     rf, delta, s, unit = _response_quantities(y, r, scale)
     t = smoothing.temperature
     dt = float(tau[1] - tau[0])

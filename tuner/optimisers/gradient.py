@@ -185,7 +185,8 @@ def _signal(problem: Problem, ch: Any, index: int,
                      "limits": ch.limits, "dt_hold": problem.controller.dt}
     r = np.zeros(tau.size) if ch.reference is None else \
         problem.schedule.references[window, index, ch.reference]
-    return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale}
+    return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale,
+                 "target": ch.target}
 
 
 class Polisher:
