@@ -34,28 +34,131 @@ def tuned_point(problem) -> np.ndarray:
 
 
 FLC = ROOT / "configs" / "balancing_robot_flc_smooth.yaml"
+DPP_PID = ROOT / "configs" / "double_pendulum_pdpid.yaml"
+DPP_FLC = ROOT / "configs" / "double_pendulum_flc.yaml"
+DPP_TUNED = ROOT / "configs" / "gains" / "double_pendulum_pdpid_tuned.yaml"
+
+#: Steps (unit-cube units) of the finite-difference sweep, a factor sqrt(10) apart. The
+#: largest entries of the double pendulum's Jacobian are truncation-bound above 1e-4 (a
+#: central difference is 1.8e-4 off at h = 1e-5 for theta2.kd), the smallest round-off
+#: bound below 1e-6, so no single step reaches 1e-5 on every entry (best: 7e-5 at 3e-6).
+STEPS = 10.0 ** -np.arange(2.5, 6.01, 0.5)
 
 
-@pytest.mark.parametrize("config", ["pid", pytest.param("flc", marks=pytest.mark.slow)])
-def test_gradients_match_central_finite_differences(config: str) -> None:
+def dpp_spec(config: Path = DPP_PID, scenarios: tuple[str, ...] = (),
+             duration: float | None = None) -> dict:
+    """A double-pendulum spec as data: only ``scenarios`` (all if empty), each ``duration`` s long."""
+    data = yaml.safe_load(config.read_text())
+    data["scenarios"] = [sc for sc in data["scenarios"] if not scenarios or sc["name"] in scenarios]
+    for sc in data["scenarios"]:
+        sc["duration"] = sc["duration"] if duration is None else duration
+    return data
+
+
+def smooth_dpp_flc(data: dict) -> dict:
+    """configs/double_pendulum_flc.yaml made smooth: Sugeno loops with product AND.
+
+    The output singletons are the Mamdani sets' centres times 0.69, the slope of the
+    config's min/min centroid surface at the origin, so the scaling gains keep their
+    meaning near zero; link 2's Gaussian sets (gaps and spreads) are tuned too.
+    """
+    for loop in data["controller"]["loops"]:
+        loop.update({"inference": "sugeno", "and": "product",
+                     "output": {"sets": ["NB", "NS", "ZE", "PS", "PB"],
+                                "singletons": [-0.69, -0.345, 0.0, 0.345, 0.69]}})
+        del loop["implication"], loop["defuzzification"]
+    tuned = {"sets": ["NB", "NS", "ZE", "PS", "PB"], "shape": "gaussian", "tune": True,
+             "symmetric": True, "spread": {"bounds": [0.3, 1.0], "initial": 0.5}}
+    data["controller"]["loops"][3]["inputs"] = {"e": tuned, "de": dict(tuned)}
+    return data
+
+
+def load_data(data: dict, source: Path):
+    return build(spec_module.load_text(yaml.safe_dump(data, sort_keys=False), source))
+
+
+def richardson_jacobian(f, z: np.ndarray, steps: np.ndarray = STEPS) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences of ``f`` at ``z``, Richardson-extrapolated, the step chosen per entry.
+
+    Along each coordinate, D(h) = f'(z) + c h^2 + O(h^4) at every step of the sweep
+    (ratio q); R(h) = (q^2 D(h / q) - D(h)) / (q^2 - 1) cancels the h^2 term. Each
+    entry takes the R that changes least from the one before it: large steps are
+    truncation-bound, small ones round-off-bound, and where one turns into the other
+    differs from entry to entry.
+
+    Returns
+    -------
+    jacobian, error
+        ``(M, P)``: the extrapolated derivatives, and the change between the two
+        successive extrapolations at the chosen step (the reference's own error).
+    """
+    q2 = (steps[0] / steps[1]) ** 2
+    columns, errors = [], []
+    for i in range(z.size):
+        central = []
+        for h in steps:
+            up, down = z.copy(), z.copy()
+            up[i] += h
+            down[i] -= h
+            central.append((f(up) - f(down)) / (2 * h))
+        D = np.array(central)
+        R = (q2 * D[1:] - D[:-1]) / (q2 - 1)
+        change = np.abs(np.diff(R, axis=0))
+        best = np.argmin(change, axis=0)[None]
+        columns.append(np.take_along_axis(R[1:], best, 0)[0])
+        errors.append(np.take_along_axis(change, best, 0)[0])
+    return np.array(columns).T, np.array(errors).T
+
+
+def assert_gradients_match(problem, z0: np.ndarray) -> None:
+    """The AD Jacobian of the smooth cost and constraints against `richardson_jacobian`.
+
+    Forward mode (one sweep per parameter) and reverse mode (one per output) must
+    agree to round-off, and both with the converged differences to 1e-5 relative.
+    Entries below 1e-8 of the output's size (at least 1) per unit of the cube are
+    compared absolutely at that level: f's round-off (up to 5e-13 of its size on the
+    double pendulum) divided by the step leaves nothing finer to resolve there.
+    """
     import casadi as ca
 
-    problem = pid_problem() if config == "pid" else build(spec_module.load(FLC))
     smooth = smooth_problem(problem, Smoothing())
     outputs = ca.vertcat(smooth.cost, smooth.constraints)
-    f = ca.Function("f", [smooth.z], [outputs, ca.jacobian(outputs, smooth.z)])
-    z0 = tuned_point(problem) if config == "pid" else problem.space.start()
-    # the tilt step saturates the motors: the gradient is exact on each side of the clip
-    assert problem.simulate(problem.candidate_values(z0[None])).u.max() == 20
-    value, jac = (np.array(v) for v in f(z0))
-    h = 1e-6
-    for i in range(z0.size):
-        up, down = z0.copy(), z0.copy()
-        up[i] += h
-        down[i] -= h
-        fd = (np.array(f(up)[0]) - np.array(f(down)[0])).ravel() / (2 * h)
-        np.testing.assert_allclose(jac[:, i], fd, rtol=1e-5,
-                                   atol=1e-7 * max(1.0, np.abs(value).max()))
+    n, m = smooth.z.numel(), outputs.numel()
+    f = ca.Function("f", [smooth.z], [outputs])
+    forward = ca.Function("forward", [smooth.z], [ca.jtimes(outputs, smooth.z, ca.DM.eye(n))])
+    reverse = ca.Function("reverse", [smooth.z],
+                          [ca.jtimes(outputs, smooth.z, ca.DM.eye(m), True).T])
+    value = np.array(f(z0)).ravel()
+    size = np.maximum(np.abs(value), 1.0)[:, None]
+    jac_forward, jac_reverse = np.array(forward(z0)), np.array(reverse(z0))
+    assert np.all(np.abs(jac_forward - jac_reverse) <= 1e-10 * size)
+    reference, error = richardson_jacobian(lambda z: np.array(f(z)).ravel(), z0)
+    tolerance = 1e-5 * np.abs(reference) + 1e-8 * size
+    assert np.all(error <= tolerance), "the differences did not converge"
+    np.testing.assert_array_less(np.abs(jac_reverse - reference), tolerance)
+
+
+@pytest.mark.parametrize("config", [
+    "robot-pid", "dpp-pid-short",
+    pytest.param("robot-flc", marks=pytest.mark.slow),
+    pytest.param("dpp-pid", marks=pytest.mark.slow),
+    pytest.param("dpp-flc", marks=pytest.mark.slow)])
+def test_gradients_match_converged_finite_differences(config: str) -> None:
+    if config == "robot-pid":
+        problem = pid_problem()
+        z0 = tuned_point(problem)
+        # the tilt step saturates the motors: the gradient is exact on each side of the clip
+        assert problem.simulate(problem.candidate_values(z0[None])).u.max() == 20
+    elif config == "robot-flc":
+        problem = build(spec_module.load(FLC))
+        z0 = problem.space.start()
+    else:
+        data = {"dpp-pid-short": lambda: dpp_spec(scenarios=("held1", "lift"), duration=3),
+                "dpp-pid": dpp_spec,
+                "dpp-flc": lambda: smooth_dpp_flc(dpp_spec(DPP_FLC))}[config]()
+        problem = load_data(data, DPP_PID)
+        z0 = problem.space.start()
+    assert_gradients_match(problem, z0)
 
 
 def test_smooth_surrogates_track_the_exact_metrics() -> None:
@@ -82,6 +185,36 @@ def test_smooth_surrogates_track_the_exact_metrics() -> None:
             assert value <= bound, f"{c}: surrogate {gc}, exact {value}"
 
 
+def test_smooth_surrogates_honour_the_target() -> None:
+    import casadi as ca
+
+    # an 80 N push held on link 1 from 1 s: the links settle to the lean that holds it,
+    # which "target: final" accepts and "target: reference" (upright) does not
+    gains = yaml.safe_load(DPP_TUNED.read_text())["gains"]
+    itae = {}
+    for target in ("final", "reference"):
+        data = dpp_spec(scenarios=("held1",))
+        specs = data["scenarios"][0]["specs"]
+        for signal in ("theta1", "theta2", "deltaL", "deltaR"):
+            specs[signal] = {**specs[signal], "target": target}
+        data["objective"]["cost"] = [{"metric": "itae", "signal": "theta1", "weight": 1}]
+        problem = load_data(data, DPP_PID)
+        z = problem.space.encode({name: gains[name] for name in problem.space.names})
+        smooth = smooth_problem(problem, Smoothing())
+        cost, g = (np.array(v).ravel() for v in
+                   ca.Function("f", [smooth.z], [smooth.cost, smooth.constraints])(z))
+        exact = problem.assess(problem.simulate(problem.candidate_values(z[None])),
+                               tightened=True)
+        itae[target] = exact.cost[0]
+        assert cost[0] == pytest.approx(exact.cost[0], rel=2e-3)
+        for c, passed, gc in zip(problem.constraints, exact.passed[0], g):
+            assert (gc <= 0) == passed, f"{target} {c}: surrogate {gc}, exact passed {passed}"
+        settles = {c.signal: p for c, p in zip(problem.constraints, exact.passed[0])
+                   if c.metric == "settling_time"}
+        assert settles["theta1"] == settles["deltaL"] == (target == "final")
+    assert itae["reference"] > 5 * itae["final"]  # the lean is most of the error upright
+
+
 def test_ipopt_tunes_through_the_cli(tmp_path: Path) -> None:
     # short scenarios and the cost alone: the exact loss is then the cost, which
     # IPOPT must lower from the start within a small budget
@@ -105,6 +238,25 @@ def test_ipopt_tunes_through_the_cli(tmp_path: Path) -> None:
     tuned = problem.space.encode(gains)
     assert problem.loss(tuned[None])[0] == pytest.approx(history[-1]["best_loss"], rel=1e-6)
     assert history[-1]["best_loss"] < 0.9 * history[0]["best_loss"]  # IPOPT improved
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("optimiser", ["ipopt", "hybrid"])
+def test_gradient_optimisers_tune_the_double_pendulum(optimiser: str, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    status = main(["tune", str(DPP_PID), "--optimiser", optimiser, "--skip-check", "--quiet",
+                   "--out", str(out)])
+    assert status in (0, 1)  # 1: a constraint or the linear stability verdict fails
+    history = [yaml.safe_load(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    summary = yaml.safe_load((out / "summary.json").read_text())
+    # IPOPT's line searches may overrun the spec's budget of 512 by a few iterations' worth
+    assert summary["optimiser"] == optimiser and summary["nfev"] <= 1.2 * 512
+    # the answer written is the one the exact loss (with its stability screen) ranked best
+    problem = build(spec_module.load(DPP_PID))
+    gains = yaml.safe_load((out / "gains.yaml").read_text())["gains"]
+    tuned = problem.space.encode({name: gains[name] for name in problem.space.names})
+    assert problem.loss(tuned[None])[0] == pytest.approx(history[-1]["best_loss"], rel=1e-6)
+    assert history[-1]["best_loss"] <= history[0]["best_loss"]
 
 
 def test_ipopt_rejects_integer_parameters() -> None:
