@@ -28,8 +28,8 @@ def pid_problem(duration: float = 10.0):
     return build(spec_module.load_text(text, PID))
 
 
-def tuned_point(problem) -> np.ndarray:
-    gains = yaml.safe_load(TUNED.read_text())["gains"]
+def tuned_point(problem, gains_file: Path = TUNED) -> np.ndarray:
+    gains = yaml.safe_load(gains_file.read_text())["gains"]
     return problem.space.encode({name: gains[name] for name in problem.space.names})
 
 
@@ -39,15 +39,16 @@ DPP_FLC = ROOT / "configs" / "double_pendulum_flc.yaml"
 DPP_TUNED = ROOT / "configs" / "gains" / "double_pendulum_pdpid_tuned.yaml"
 
 #: Steps (unit-cube units) of the finite-difference sweep, a factor sqrt(10) apart. The
-#: largest entries of the double pendulum's Jacobian are truncation-bound above 1e-4 (a
-#: central difference is 1.8e-4 off at h = 1e-5 for theta2.kd), the smallest round-off
-#: bound below 1e-6, so no single step reaches 1e-5 on every entry (best: 7e-5 at 3e-6).
+#: stiffest entries of the double pendulum's Jacobian are truncation-bound (a central
+#: difference is 1.8e-4 off at h = 1e-5 for theta2.kd), the smallest round-off-bound below
+#: 1e-6, so no single step reaches 1e-5 on every entry (2e-5 at best, at 3e-6; 1e-4 at 1e-6).
 STEPS = 10.0 ** -np.arange(2.5, 6.01, 0.5)
 
 
 def dpp_spec(config: Path = DPP_PID, scenarios: tuple[str, ...] = (),
              duration: float | None = None) -> dict:
-    """A double-pendulum spec as data: only ``scenarios`` (all if empty), each ``duration`` s long."""
+    """A double-pendulum spec as data: only ``scenarios`` (all if empty), each ``duration`` s
+    long (the config's if None)."""
     data = yaml.safe_load(config.read_text())
     data["scenarios"] = [sc for sc in data["scenarios"] if not scenarios or sc["name"] in scenarios]
     for sc in data["scenarios"]:
@@ -74,10 +75,12 @@ def smooth_dpp_flc(data: dict) -> dict:
 
 
 def load_data(data: dict, source: Path):
+    """The Problem of a spec given as data (relative paths resolved from ``source``)."""
     return build(spec_module.load_text(yaml.safe_dump(data, sort_keys=False), source))
 
 
-def richardson_jacobian(f, z: np.ndarray, steps: np.ndarray = STEPS) -> tuple[np.ndarray, np.ndarray]:
+def richardson_jacobian(f, z: np.ndarray,
+                        steps: np.ndarray = STEPS) -> tuple[np.ndarray, np.ndarray]:
     """Central differences of ``f`` at ``z``, Richardson-extrapolated, the step chosen per entry.
 
     Along each coordinate, D(h) = f'(z) + c h^2 + O(h^4) at every step of the sweep
@@ -190,7 +193,6 @@ def test_smooth_surrogates_honour_the_target() -> None:
 
     # an 80 N push held on link 1 from 1 s: the links settle to the lean that holds it,
     # which "target: final" accepts and "target: reference" (upright) does not
-    gains = yaml.safe_load(DPP_TUNED.read_text())["gains"]
     itae = {}
     for target in ("final", "reference"):
         data = dpp_spec(scenarios=("held1",))
@@ -199,7 +201,7 @@ def test_smooth_surrogates_honour_the_target() -> None:
             specs[signal] = {**specs[signal], "target": target}
         data["objective"]["cost"] = [{"metric": "itae", "signal": "theta1", "weight": 1}]
         problem = load_data(data, DPP_PID)
-        z = problem.space.encode({name: gains[name] for name in problem.space.names})
+        z = tuned_point(problem, DPP_TUNED)
         smooth = smooth_problem(problem, Smoothing())
         cost, g = (np.array(v).ravel() for v in
                    ca.Function("f", [smooth.z], [smooth.cost, smooth.constraints])(z))
@@ -241,22 +243,24 @@ def test_ipopt_tunes_through_the_cli(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("optimiser", ["ipopt", "hybrid"])
-def test_gradient_optimisers_tune_the_double_pendulum(optimiser: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("optimiser", "budget"), [("ipopt", 256), ("hybrid", 512)])
+def test_gradient_optimisers_tune_the_double_pendulum(optimiser: str, budget: int,
+                                                      tmp_path: Path) -> None:
     out = tmp_path / "run"
-    status = main(["tune", str(DPP_PID), "--optimiser", optimiser, "--skip-check", "--quiet",
-                   "--out", str(out)])
+    status = main(["tune", str(DPP_PID), "--optimiser", optimiser, "--budget", str(budget),
+                   "--skip-check", "--quiet", "--out", str(out)])
     assert status in (0, 1)  # 1: a constraint or the linear stability verdict fails
     history = [yaml.safe_load(line) for line in (out / "history.jsonl").read_text().splitlines()]
     summary = yaml.safe_load((out / "summary.json").read_text())
-    # IPOPT's line searches may overrun the spec's budget of 512 by a few iterations' worth
-    assert summary["optimiser"] == optimiser and summary["nfev"] <= 1.2 * 512
+    # IPOPT's line searches may overrun the budget by a few iterations' worth
+    assert summary["optimiser"] == optimiser and summary["nfev"] <= 1.2 * budget
     # the answer written is the one the exact loss (with its stability screen) ranked best
     problem = build(spec_module.load(DPP_PID))
-    gains = yaml.safe_load((out / "gains.yaml").read_text())["gains"]
-    tuned = problem.space.encode({name: gains[name] for name in problem.space.names})
+    tuned = tuned_point(problem, out / "gains.yaml")
     assert problem.loss(tuned[None])[0] == pytest.approx(history[-1]["best_loss"], rel=1e-6)
     assert history[-1]["best_loss"] <= history[0]["best_loss"]
+    if optimiser == "hybrid":  # its first polish meets every constraint
+        assert history[-1]["best_feasible"]
 
 
 def test_ipopt_rejects_integer_parameters() -> None:
