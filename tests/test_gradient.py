@@ -15,7 +15,7 @@ from tuner import spec as spec_module
 from tuner.cli import main
 from tuner.errors import SpecError
 from tuner.optimisers import get_optimiser
-from tuner.optimisers.gradient import smooth_problem
+from tuner.optimisers.gradient import Polisher, smooth_problem
 from tuner.problem import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -252,10 +252,13 @@ def test_gradient_optimisers_tune_the_double_pendulum(optimiser: str, budget: in
     assert status in (0, 1)  # 1: a constraint or the linear stability verdict fails
     history = [yaml.safe_load(line) for line in (out / "history.jsonl").read_text().splitlines()]
     summary = yaml.safe_load((out / "summary.json").read_text())
-    # IPOPT's line searches may overrun the budget by a few iterations' worth
-    assert summary["optimiser"] == optimiser and summary["nfev"] <= 1.2 * budget
-    # the answer written is the one the exact loss (with its stability screen) ranked best
+    # IPOPT stops between iterations, and its line searches here try more points than the
+    # two an iteration is budgeted for: the budget may be overrun by up to two iterations
     problem = build(spec_module.load(DPP_PID))
+    iteration = Polisher(problem, Smoothing()).simulations_per_iteration
+    assert summary["optimiser"] == optimiser
+    assert summary["nfev"] <= budget + 2 * iteration
+    # the answer written is the one the exact loss (with its stability screen) ranked best
     tuned = tuned_point(problem, out / "gains.yaml")
     assert problem.loss(tuned[None])[0] == pytest.approx(history[-1]["best_loss"], rel=1e-6)
     assert history[-1]["best_loss"] <= history[0]["best_loss"]
