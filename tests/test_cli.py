@@ -150,6 +150,20 @@ def test_tune_rejects_a_bad_budget_and_optimiser(tmp_path: Path) -> None:
     assert result.returncode == 2 and "unknown optimiser 'annealing'" in result.stderr
 
 
+def test_another_optimiser_on_the_command_line_keeps_the_spec_options_it_takes(
+        tmp_path: Path) -> None:
+    # the spec's CMA-ES popsize 16 is also DE's total population: its first report comes
+    # after the initial population and one generation, 2 x 16 rows, not 2 x max(15, 5 dim)
+    # = 60; cmaes's sigma0 is not DE's and is dropped
+    spec = small_spec(tmp_path, optimiser={"name": "cmaes", "budget": 48,
+                                           "options": {"popsize": 16, "sigma0": 0.2}})
+    out = tmp_path / "run"
+    result = run_cli("tune", str(spec), "--optimiser", "de", "--skip-check", "--out", str(out))
+    assert result.returncode in (0, 1), result.stderr
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [h["simulations"] for h in history] == [32, 48]
+
+
 def test_missing_file_and_broken_yaml_exit_2(tmp_path: Path) -> None:
     assert run_cli("validate", str(tmp_path / "nope.yaml")).returncode == 2
     broken = tmp_path / "broken.yaml"

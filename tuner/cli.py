@@ -195,13 +195,17 @@ def _new_run(args: argparse.Namespace):
     seed = spec.seed if args.seed is None else args.seed
     budget = spec.optimiser.budget if args.budget is None else args.budget
     name = spec.optimiser.name if args.optimiser is None else args.optimiser
-    options = spec.optimiser.options if args.optimiser in (None, spec.optimiser.name) else {}
     if budget < 1:
         raise SpecError("--budget", "expected a positive number of simulations")
     from tuner.optimisers import OPTIMISERS
+    from tuner.spec import option_names
     if name not in OPTIMISERS:
         raise SpecError("--optimiser", f"unknown optimiser {name!r}; known: "
                         + ", ".join(OPTIMISERS))
+    # another optimiser on the command line keeps the spec's options it also takes
+    # (hybrid's CMA-ES stage reads cmaes's popsize)
+    options = {key: value for key, value in spec.optimiser.options.items()
+               if key in option_names(name)}
     check_lines: list[str] = []
     if not args.skip_check:
         _say(args, "checking feasibility (any controller within the actuator limits) ...")

@@ -475,12 +475,17 @@ def _optimiser(node: Node) -> OptimiserSpec:
     return OptimiserSpec(name, budget, options, tuple(stages), executor)
 
 
-def _options(node: Node, optimiser: str) -> dict[str, Any]:
-    """An optimiser's options: keywords of its ``minimize``, with values it accepts."""
+def option_names(optimiser: str) -> list[str]:
+    """The options an optimiser takes: the keyword-only arguments of its ``minimize``."""
     from tuner.optimisers import get_optimiser
 
-    known = [key for key, p in inspect.signature(get_optimiser(optimiser)).parameters.items()
-             if p.kind is p.KEYWORD_ONLY and key != "steps"]
+    return [key for key, p in inspect.signature(get_optimiser(optimiser)).parameters.items()
+            if p.kind is p.KEYWORD_ONLY and key not in ("steps", "problem")]
+
+
+def _options(node: Node, optimiser: str) -> dict[str, Any]:
+    """An optimiser's options: keywords of its ``minimize``, with values it accepts."""
+    known = option_names(optimiser)
     rules = _OPTION_RULES.get(optimiser, {})
     options = {}
     for key, child in node.items():
