@@ -22,6 +22,11 @@ controller:
       ki: {bounds: [-5, 5]}
       kd: {bounds: [-50, 10]}
       derivative_filter: 0.02
+      # the position PID's own output is clamped at 3 V (the sum of both loops at 20 V):
+      # a far target then asks for a bounded lean, a near one for the full gain. Without
+      # this clamp no linearly stable PID pair was found that meets every constraint
+      # (README, Quick start)
+      output_limits: [-3, 3]
     - name: tilt
       measure: theta
       kp: {bounds: [-500, -50]}

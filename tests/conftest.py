@@ -51,6 +51,10 @@ class ThirdOrder:
 #: Ultimate gain and period of 1/(s+1)^3: the phase is -180 deg at w = sqrt(3).
 KU, TU = 8.0, 2 * math.pi / math.sqrt(3)
 
+#: The main config's clamp on the position loop's output; without it, the config is the one
+#: configs/gains/balancing_robot_pid_unclamped.yaml was tuned on.
+POSITION_CLAMP = "      output_limits: [-3, 3]\n"
+
 
 @pytest.fixture
 def third_order(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):

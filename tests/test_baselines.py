@@ -27,6 +27,7 @@ from tuner.spec import read_gains_file
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
 TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml"
+UNCLAMPED = ROOT / "configs" / "gains" / "balancing_robot_pid_unclamped.yaml"
 PID_BOUNDS = {"kp": {"bounds": [0.0, 10.0], "initial": 0.5},
               "ki": {"bounds": [0.0, 10.0], "initial": 0.1},
               "kd": {"bounds": [0.0, 10.0], "initial": 0.0}}
@@ -126,8 +127,8 @@ def test_convex_design_meets_its_bounds_and_raises_the_integral_gain(third_order
 
 
 def test_convex_refuses_a_start_that_is_not_stabilising() -> None:
-    problem = robot()
-    values = {**problem.values, **read_gains_file(TUNED, tuple(problem.values))}
+    problem = robot()   # the design tuned without the clamp grows slowly (s = +0.029/s)
+    values = {**problem.values, **read_gains_file(UNCLAMPED, tuple(problem.values))}
     found = design("convex", problem, values, np.zeros(6))
     assert not found.complete and found.gains == values
     assert "do not stabilise" in found.lines[0]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import POSITION_CLAMP
 from objectives.smooth import Smoothing
 from tuner import spec as spec_module
 from tuner.cli import main
@@ -20,11 +21,13 @@ from tuner.problem import build
 
 ROOT = Path(__file__).resolve().parents[1]
 PID = ROOT / "configs" / "balancing_robot_pid.yaml"
-TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml"
+# the surrogates are checked on the loops without the position clamp, at the design tuned so
+TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_unclamped.yaml"
 
 
 def pid_problem(duration: float = 10.0):
     text = PID.read_text().replace("duration: 10", f"duration: {duration:g}")
+    text = text.replace(POSITION_CLAMP, "")
     return build(spec_module.load_text(text, PID))
 
 

@@ -11,7 +11,7 @@ import control
 import numpy as np
 import pytest
 
-from conftest import KU, TU
+from conftest import KU, POSITION_CLAMP, TU
 from plants.balancing_robot import BalancingRobot
 from tuner import spec as spec_module
 from tuner.errors import SpecError
@@ -24,6 +24,7 @@ from tuner.spec import read_gains_file
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
 TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml"
+UNCLAMPED = ROOT / "configs" / "gains" / "balancing_robot_pid_unclamped.yaml"
 PAPER = ROOT / "configs" / "gains" / "nasir2013_paper.yaml"
 
 
@@ -91,9 +92,9 @@ def test_equilibrium_input_holds_a_load_and_a_non_equilibrium_is_rejected(third_
         equilibrium(BalancingRobot(), np.array([0, 0, 0.2, 0, 0, 0]))   # a held tilt falls
 
 
-def test_closed_loop_poles_match_python_control_and_find_the_tuned_drift() -> None:
-    problem = robot()
-    values = with_gains(problem, TUNED)
+def test_closed_loop_poles_match_python_control_and_find_the_unclamped_drift() -> None:
+    problem = robot({POSITION_CLAMP: ""})
+    values = with_gains(problem, UNCLAMPED)
     x = operating_state(problem)
     poles = closed_loop_poles(problem, values, x)
     oracle = closed_loop_system(problem, values, linearise(problem, x)).poles()
@@ -102,7 +103,8 @@ def test_closed_loop_poles_match_python_control_and_find_the_tuned_drift() -> No
     # functions do not need
     nonzero = poles.z[np.abs(poles.z) > 1e-9]
     np.testing.assert_allclose(np.sort(np.abs(nonzero)), np.sort(np.abs(oracle)), atol=1e-5)
-    # the shipped tuned gains drift: a slow real mode outside the unit circle (x integral)
+    # the design tuned without the clamp drifts: a slow real mode outside the unit circle
+    # (the positive x integral)
     assert poles.verdict == "unstable"
     growing = poles.s[poles.unstable]
     assert growing.size == 1 and growing[0].real == pytest.approx(0.0291, abs=1e-3)
@@ -111,9 +113,9 @@ def test_closed_loop_poles_match_python_control_and_find_the_tuned_drift() -> No
 
 
 @pytest.mark.slow
-def test_tuned_drift_is_the_growth_of_the_nonlinear_simulation() -> None:
-    problem = robot()
-    values = with_gains(problem, TUNED)
+def test_unclamped_drift_is_the_growth_of_the_nonlinear_simulation() -> None:
+    problem = robot({POSITION_CLAMP: ""})
+    values = with_gains(problem, UNCLAMPED)
     growth = closed_loop_poles(problem, values, np.zeros(6)).s[0].real
     long = dataclasses.replace(problem.spec, scenarios=(dataclasses.replace(
         problem.spec.scenarios[0], duration=80.0),))

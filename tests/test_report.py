@@ -45,6 +45,8 @@ def small_spec(folder: Path, seed: int = 1) -> Path:
         scenario["duration"] = 3
         for channel in scenario["specs"].values():
             channel.pop("settling_time", None)
+    # the clamped position loop moves too slowly to show a rise time within 3 s
+    spec["controller"]["loops"][0].pop("output_limits")
     spec["seed"] = seed
     spec["optimiser"] = {"name": "cmaes", "budget": 32, "options": {"popsize": 16}}
     spec["baseline"]["gains"] = str(PAPER_GAINS)

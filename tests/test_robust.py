@@ -12,6 +12,8 @@ import pytest
 import yaml
 from scipy import stats
 
+from conftest import POSITION_CLAMP
+
 from objectives.specs import INFEASIBLE
 
 from tuner.cli import main
@@ -24,7 +26,8 @@ from tuner.uncertainty import EVALUATION, TUNING, read_uncertainty
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "configs" / "balancing_robot_pid.yaml"
 ROBUST = ROOT / "configs" / "balancing_robot_pid_robust.yaml"
-TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml"
+# the robust config has no position clamp: the nominal design for it is the unclamped one
+TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_unclamped.yaml"
 
 
 def test_samples_follow_their_distributions_and_repeat_with_the_seed() -> None:
@@ -97,9 +100,9 @@ def test_robust_fractions_match_independent_simulations(tmp_path: Path, capsys) 
     for name in ("robust.md", "robust_metrics.png", "robust_parameters.png"):
         assert (out / name).stat().st_size > 0
     labels = [c["label"] for c in report["controllers"]]
-    assert labels == ["paper (Ziegler-Nichols)", "balancing_robot_pid_tuned"]
+    assert labels == ["paper (Ziegler-Nichols)", "balancing_robot_pid_unclamped"]
     tuned = report["controllers"][1]
-    tag = "balancing_robot_pid_tuned"
+    tag = "balancing_robot_pid_unclamped"
     names = [f"{c['scenario']}.{c['signal']}.{c['metric']}" for c in tuned["constraints"]]
     bounds = np.array([c["bound"] for c in tuned["constraints"]])
     values = np.array([[float(row[f"{tag}:{n}"]) for n in names] for row in rows])
@@ -116,7 +119,7 @@ def test_robust_fractions_match_independent_simulations(tmp_path: Path, capsys) 
 
     # Oracle: a few sampled masses written into the nominal spec as a plain plant
     # parameter, each built and evaluated on its own, reproduce their rows.
-    nominal = yaml.safe_load(NOMINAL.read_text())
+    nominal = yaml.safe_load(NOMINAL.read_text().replace(POSITION_CLAMP, ""))
     nominal.pop("baseline")
     for n in sorted({0, 1, worst["sample"]}):
         nominal["plant"]["params"] = {"Mp": float(rows[n]["Mp"])}
@@ -144,7 +147,7 @@ def test_worst_case_objective_bounds_the_nominal_and_the_mean_lies_within(
     nominal = dataclasses.replace(problem, variants={}).loss(z)
     assert np.all(worst >= nominal)
     # Oracle: one plain problem per variant, the mass set in the spec.
-    plain = yaml.safe_load(NOMINAL.read_text())
+    plain = yaml.safe_load(NOMINAL.read_text().replace(POSITION_CLAMP, ""))
     plain.pop("baseline")
     plain["stability"] = {"search": False}
     per_variant = []

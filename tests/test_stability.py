@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from conftest import POSITION_CLAMP
+
 from tuner import spec as spec_module
 from tuner.linear import check_stability
 from tuner.problem import build
@@ -15,8 +17,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
 
 
-def _problem():
-    return build(spec_module.load(CONFIG))
+def _problem(clamped: bool = True):
+    text = CONFIG.read_text()
+    return build(spec_module.load_text(text if clamped else text.replace(POSITION_CLAMP, ""),
+                                       CONFIG))
 
 
 def test_screen_radius_is_the_largest_closed_loop_pole_of_the_full_check() -> None:
@@ -35,9 +39,9 @@ def test_screen_radius_is_the_largest_closed_loop_pole_of_the_full_check() -> No
 
 
 def test_an_unstable_feasible_candidate_scores_as_infeasible() -> None:
-    problem = _problem()
+    problem = _problem(clamped=False)
     gains = spec_module.read_gains_file(ROOT / "configs" / "gains" /
-                                        "balancing_robot_pid_tuned.yaml",
+                                        "balancing_robot_pid_unclamped.yaml",
                                         problem.controller.parameter_names)
     z = problem.space.encode({name: gains[name] for name in problem.space.names})
     values = problem.candidate_values(np.atleast_2d(z))

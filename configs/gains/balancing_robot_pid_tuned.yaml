@@ -1,16 +1,15 @@
 # Tuned by `tuner tune configs/balancing_robot_pid.yaml` (cmaes, seed 1, 3000 simulations); shipped so other reports can compare against it.
-# It meets all 16 constraints but is not stable on the linearisation: the positive
-# position integral leaves a slow growing mode (s = +0.029/s; `tuner linearise
+# It meets all 16 constraints and is stable on the linearisation (`tuner linearise
 # configs/balancing_robot_pid.yaml --gains configs/gains/balancing_robot_pid_tuned.yaml`).
 # Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;
 # mix.<input>.<loop> is the weight of a loop's output in a plant input.
 gains:
-  position.kp: -17.08903582325327
-  position.ki: 0.5315501871951938
-  position.kd: -42.20494909881719
-  tilt.kp: -499.55158158081207
-  tilt.ki: 26.175284844785466
-  tilt.kd: -32.675234498980274
+  position.kp: -30.235347653546967
+  position.ki: -0.42571076180200684
+  position.kd: -49.979273982580565
+  tilt.kp: -240.70278149754375
+  tilt.ki: -5.76348212774667
+  tilt.kd: -13.861573364024494
   mix.VL.position: 1.0
   mix.VL.tilt: 1.0
   mix.VR.position: 1.0
