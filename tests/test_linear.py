@@ -124,6 +124,28 @@ def test_unclamped_drift_is_the_growth_of_the_nonlinear_simulation() -> None:
     assert rate == pytest.approx(growth, rel=0.02)
 
 
+def test_tilt_integral_holds_at_one_whatever_its_gain() -> None:
+    # Analytic: r times the x equation plus the theta equation cancels the motor torque,
+    # d/dt[(alpha r + Mp l) x' + (Mp l r + gamma) theta'] = Mp g l theta, so the momentum
+    # balance fixes the integral of theta and the tilt integral adds a mode at z = 1
+    problem = robot()
+    plant = problem.plant
+    lin = linearise(problem, operating_state(problem))
+    w = np.zeros(6)
+    w[1] = plant.alpha * plant.r + plant.Mp * plant.l
+    w[3] = plant.Mp * plant.l * plant.r + plant.gamma
+    np.testing.assert_allclose(w @ lin.B, 0, atol=1e-12)
+    np.testing.assert_allclose(w @ lin.A, plant.Mp * plant.g * plant.l * np.eye(6)[2],
+                               atol=1e-12)
+    tuned = with_gains(problem, TUNED)
+    for ki in (tuned["tilt.ki"], 0.0, 5.0):
+        poles = closed_loop_poles(problem, {**tuned, "tilt.ki": ki}, np.zeros(6))
+        assert poles.verdict == "marginal"
+        at_one = np.abs(poles.z - 1) < 1e-9
+        assert at_one.sum() == 2   # the tilt integral and the uncontrolled heading
+        assert "delta" in [poles.states[i] for i in np.flatnonzero(at_one)]
+
+
 def test_paper_gains_are_unstable_at_the_known_rate() -> None:
     # shared/reference/plants.md: the paper's PID gains give max Re(lambda) = +1.32 (continuous)
     problem = robot({"dt: 0.01": "dt: 0.001", "derivative_filter: 0.02": "derivative_filter: 0"})
