@@ -7,6 +7,8 @@ description: >
   so the robot recovers from 0.2 rad and, separately, tracks a 1 m position step.
   Specifications are the paper's: overshoot <= 10 %, rise time < 5 s, settling
   time < 10 s (2 % band), steady-state error <= 2 %.
+  The position PID's own output is clamped at 3 V, which lets a linearly stable
+  pair meet them (README, Quick start).
 seed: 1
 plant:
   id: balancing-robot
