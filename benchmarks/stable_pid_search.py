@@ -7,8 +7,8 @@ or one that falls scored above every stable one. It searches the six gains withi
 ranges three times wider than the config's, from the given starts, with or without the
 position loop's output clamp. Run from the repository root::
 
-    python benchmarks/stable_pid_search.py              # the config as shipped (clamped)
-    python benchmarks/stable_pid_search.py --unclamped  # the plain PID pair
+    python -m benchmarks.stable_pid_search              # the config as shipped (clamped)
+    python -m benchmarks.stable_pid_search --unclamped  # the plain PID pair
 
 It prints the best ratio per start and the constraints of the best candidate.
 """
