@@ -7,6 +7,8 @@ description: >
   so the robot recovers from 0.2 rad and, separately, tracks a 1 m position step.
   Specifications are the paper's: overshoot <= 10 %, rise time < 5 s, settling
   time < 10 s (2 % band), steady-state error <= 2 %.
+  The position PID's own output is clamped at 3 V, which lets a linearly stable
+  pair meet them (README, Quick start).
 seed: 1
 plant:
   id: balancing-robot
@@ -22,6 +24,11 @@ controller:
       ki: {bounds: [-5, 5]}
       kd: {bounds: [-50, 10]}
       derivative_filter: 0.02
+      # the position PID's own output is clamped at 3 V (the sum of both loops at 20 V):
+      # a far target then asks for a bounded lean, a near one for the full gain. Without
+      # this clamp no linearly stable PID pair was found that meets every constraint
+      # (README, Quick start)
+      output_limits: [-3, 3]
     - name: tilt
       measure: theta
       kp: {bounds: [-500, -50]}
