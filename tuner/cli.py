@@ -94,15 +94,21 @@ def cmd_check(args: argparse.Namespace) -> int:
     from tuner.verdict import verdict
 
     problem = _load(args.spec)
-    feasible = True
-    for v in verdict(problem, full=True):
+    verdicts = verdict(problem, full=True)
+    for v in verdicts:
         print(f"scenario {v.scenario}:")
         for line in v.lines:
             print(f"  {line}")
-        feasible &= v.feasible
-    print("verdict: " + ("feasible" if feasible else "INFEASIBLE: no controller can meet "
-                         "this spec within the actuator limits"))
-    return EXIT_OK if feasible else EXIT_NOT_MET
+    undetermined = [v.scenario for v in verdicts if not v.feasible and not v.infeasible]
+    if any(v.infeasible for v in verdicts):
+        print("verdict: INFEASIBLE: no controller can meet this spec within the actuator limits")
+        return EXIT_NOT_MET
+    if undetermined:
+        print("verdict: not determined for " + ", ".join(undetermined)
+              + " (no scenario is proven infeasible)")
+    else:
+        print("verdict: feasible")
+    return EXIT_OK
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -203,7 +209,7 @@ def _new_run(args: argparse.Namespace):
         check_lines = [f"{v.scenario}: {line}" for v in verdicts for line in v.lines]
         for line in check_lines:
             _say(args, f"  {line}")
-        if not all(v.feasible for v in verdicts) and not args.force:
+        if any(v.infeasible for v in verdicts) and not args.force:
             print("error: the spec is infeasible: no controller can meet it (see `tuner check "
                   f"{args.spec}`); use --force to tune anyway", file=sys.stderr)
             return EXIT_NOT_MET

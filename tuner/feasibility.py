@@ -28,6 +28,13 @@ state limits and the corrected final state is inside twice the target bands.
 This carry-over is first order and ignores the clipping of the LQR correction
 where the input sits on a limit; both are harmless for defects as small as the
 ones RK4 leaves (about 1e-4 of the bands on the robot).
+
+Every answer is one of three outcomes. *feasible*: the verified trajectory above.
+*infeasible*: IPOPT's infeasibility certificate (``Infeasible_Problem_Detected``: the
+constraint violation converged to a nonzero stationary point, a local certificate).
+*not determined*: anything else (IPOPT stopped at its iteration or CPU limit, its
+restoration failed, or its answer failed the verification); a solver that does not
+converge proves nothing either way.
 """
 
 from __future__ import annotations
@@ -46,10 +53,13 @@ from tuner.ops import NUMPY, casadi_ops
 
 __all__ = [
     "RecoveryProblem", "RecoveryResult", "FeasibilityReport",
-    "solve", "min_time", "largest_recoverable", "required_limit", "check",
+    "solve", "min_time", "shortest_horizon", "largest_recoverable", "required_limit", "check",
+    "min_time_line", "FEASIBLE", "INFEASIBLE", "UNDETERMINED",
 ]
 
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+_INFEASIBLE = "Infeasible_Problem_Detected"
+FEASIBLE, INFEASIBLE, UNDETERMINED = "feasible", "infeasible", "not determined"
 _IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "max_iter": 400, "max_cpu_time": 5.0}
 _CHECK_STEP = 1e-3      # s, the fine RK4 step of the verification
 _LIMIT_MARGIN = 1e-3    # fraction of a state limit's span kept clear of it
@@ -79,6 +89,10 @@ class RecoveryProblem:
         Number of shooting intervals (the input is constant on each).
     substeps : int
         RK4 steps per shooting interval.
+    steady_from : float
+        Time from which the disturbance stays constant, s: coming to rest earlier
+        means nothing (the disturbance would move the plant on), so ``min_time``
+        searches horizons from here.
     """
 
     plant: Any
@@ -90,6 +104,7 @@ class RecoveryProblem:
     disturbance: Callable[[np.ndarray], np.ndarray] | None = None
     intervals: int = 100
     substeps: int = 4
+    steady_from: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("x0", "input_low", "input_high"):
@@ -139,6 +154,50 @@ class RecoveryResult:
     terminal_error: float
     solve_time: float
 
+    @property
+    def outcome(self) -> str:
+        """``FEASIBLE``, ``INFEASIBLE`` (IPOPT's certificate) or ``UNDETERMINED``."""
+        if self.feasible:
+            return FEASIBLE
+        return INFEASIBLE if self.status == _INFEASIBLE else UNDETERMINED
+
+    @property
+    def reason(self) -> str:
+        """Why the outcome is what it is, in a few words."""
+        if self.feasible:
+            return "a verified trajectory reaches rest inside the targets"
+        if self.status == _INFEASIBLE:
+            return "IPOPT's infeasibility certificate (local: the constraint violation " \
+                   "has a nonzero stationary point)"
+        if self.status not in _SUCCESS:
+            return f"IPOPT stopped without an answer ({self.status}, " \
+                   f"{self.solve_time:.1f} s)"
+        if math.isinf(self.terminal_error):
+            return "IPOPT's trajectory left the state limits when re-integrated"
+        return f"IPOPT's trajectory missed the targets by {self.terminal_error:.2g} bands " \
+               "when re-integrated"
+
+
+@dataclass(frozen=True)
+class ShortestHorizon:
+    """The result of ``shortest_horizon``.
+
+    Attributes
+    ----------
+    time : float or None
+        Shortest horizon found feasible, s; None if the full horizon was not.
+    proven : bool
+        Every shorter horizon tried was proven infeasible, so ``time`` is the
+        minimum to within the bisection width; False when some were not determined
+        (``time`` is then only the shortest found).
+    first : RecoveryResult
+        The solve at the full horizon.
+    """
+
+    time: float | None
+    proven: bool
+    first: RecoveryResult
+
 
 @dataclass(frozen=True)
 class FeasibilityReport:
@@ -148,10 +207,14 @@ class FeasibilityReport:
     ----------
     problem : RecoveryProblem
         The scenario checked.
-    feasible : bool
-        Some admissible input meets it.
+    outcome : str
+        ``FEASIBLE``, ``INFEASIBLE`` or ``UNDETERMINED`` (see the module docstring).
+    reason : str
+        Why, in a few words (``RecoveryResult.reason`` of the full-horizon solve).
     min_time : float or None
-        Shortest time to rest inside the bands, s (None when infeasible).
+        Shortest time to rest inside the bands, s (None unless feasible).
+    min_time_proven : bool
+        Every shorter horizon tried was proven infeasible (see ``ShortestHorizon``).
     state : str
         The state whose initial value ``largest_recoverable`` is about.
     largest_recoverable : float or None
@@ -164,12 +227,19 @@ class FeasibilityReport:
     """
 
     problem: RecoveryProblem
-    feasible: bool
+    outcome: str
+    reason: str
     min_time: float | None
+    min_time_proven: bool
     state: str
     largest_recoverable: float | None
     limit_factor: float | None
     factor_max: float
+
+    @property
+    def feasible(self) -> bool:
+        """Some admissible input meets the scenario (verified)."""
+        return self.outcome == FEASIBLE
 
     @property
     def required_inputs(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -190,7 +260,9 @@ class FeasibilityReport:
                                 for name, (value, _) in p.targets.items())
             return [f"feasible: inputs within {limits} bring the plant to rest at "
                     f"{targets or 'an equilibrium'} within {p.horizon:g} s",
-                    f"minimum time to rest inside the targets: {self.min_time:.2f} s"]
+                    min_time_line(self.min_time, self.min_time_proven)]
+        if self.outcome == UNDETERMINED:
+            return [f"not determined: {self.reason}"]
         out = [f"infeasible: no input within {limits} recovers {self.state} = {start} "
                f"within {p.horizon:g} s",
                f"largest recoverable {self.state}: {_format(self.largest_recoverable, unit)}"]
@@ -246,6 +318,47 @@ def solve(problem: RecoveryProblem) -> RecoveryResult:
         u=u_opt, u_rest=u_rest, gain=gain, terminal_error=error, solve_time=solve_time)
 
 
+def min_time_line(time_needed: float | None, proven: bool) -> str:
+    """The report's line on the minimum time to rest (``time_needed`` s, or None)."""
+    if time_needed is None:
+        return "minimum time to rest inside the targets: not determined"
+    if proven:
+        return f"minimum time to rest inside the targets: {time_needed:.2f} s"
+    return (f"minimum time to rest inside the targets: at most {time_needed:.2f} s "
+            "(a shorter horizon was not determined)")
+
+
+def shortest_horizon(problem: RecoveryProblem, tol: float = 0.05) -> ShortestHorizon:
+    """Shortest feasible horizon in ``[problem.steady_from, problem.horizon]``, by bisection.
+
+    Parameters
+    ----------
+    problem : RecoveryProblem
+        Its ``horizon`` is the upper end of the search, s.
+    tol : float
+        Width of the final bracket, s.
+
+    Returns
+    -------
+    ShortestHorizon
+        A horizon that was not determined counts as not feasible, so ``time`` is
+        always a verified one; ``proven`` says whether it is the minimum.
+    """
+    first = solve(problem)
+    if not first.feasible:
+        return ShortestHorizon(None, first.outcome == INFEASIBLE, first)
+    proven = True
+
+    def feasible(horizon: float) -> bool:
+        nonlocal proven
+        result = solve(problem.replace(horizon=horizon))
+        proven &= result.outcome != UNDETERMINED
+        return result.feasible
+
+    time_needed = _bisect(feasible, problem.horizon, problem.steady_from, tol)
+    return ShortestHorizon(time_needed, proven, first)
+
+
 def min_time(problem: RecoveryProblem, tol: float = 0.05) -> float | None:
     """Shortest horizon for which the problem is feasible, by bisection.
 
@@ -262,14 +375,10 @@ def min_time(problem: RecoveryProblem, tol: float = 0.05) -> float | None:
         The shortest horizon found feasible (the feasible end of the final
         bracket), s; None if infeasible at ``problem.horizon``. Strictly this is
         the minimum time to come to rest inside the bands: the minimum settling
-        time any controller could achieve.
+        time any controller could achieve (see ``shortest_horizon`` for horizons
+        that were not determined).
     """
-    def feasible(horizon: float) -> bool:
-        return solve(problem.replace(horizon=horizon)).feasible
-
-    if not feasible(problem.horizon):
-        return None
-    return _bisect(feasible, problem.horizon, 0.0, tol)
+    return shortest_horizon(problem, tol).time
 
 
 def largest_recoverable(problem: RecoveryProblem, state: str, tol: float) -> float:
@@ -290,6 +399,8 @@ def largest_recoverable(problem: RecoveryProblem, state: str, tol: float) -> flo
         Searched between 0 (assumed feasible, not solved) and ``x0[state]``, with
         the sign of ``x0[state]``. If ``x0`` itself is feasible, ``x0[state]`` is
         returned: the search does not go beyond it, so it is then a lower bound.
+        A value that was not determined counts as not feasible, so the result is
+        a verified value (a lower bound where some were not determined).
     """
     index = problem.plant.state_names.index(state)
     end = float(problem.x0[index])
@@ -320,7 +431,8 @@ def required_limit(problem: RecoveryProblem, factor_max: float = 10.0,
     -------
     float or None
         The smallest factor found feasible; 1.0 if already feasible; None if
-        infeasible even at ``factor_max``.
+        infeasible even at ``factor_max``. A factor that was not determined counts
+        as not feasible, so the result is a verified factor.
     """
     def feasible(factor: float) -> bool:
         return solve(problem.replace(input_low=problem.input_low * factor,
@@ -351,16 +463,20 @@ def check(problem: RecoveryProblem, state_of_interest: str | None = None,
     -------
     FeasibilityReport
         Bisection widths: 0.05 s on the time, 2 % of ``|x0[state]|`` on the
-        recoverable value, 0.02 on the limit factor.
+        recoverable value, 0.02 on the limit factor. The recoverable value and the
+        limit are searched only when the scenario is proven infeasible.
     """
     state = state_of_interest or _default_state(problem)
-    time_needed = min_time(problem)
-    if time_needed is not None:
-        return FeasibilityReport(problem, True, time_needed, state, None, None, factor_max)
+    found = shortest_horizon(problem)
+    outcome, reason = found.first.outcome, found.first.reason
+    if outcome != INFEASIBLE:
+        return FeasibilityReport(problem, outcome, reason, found.time, found.proven, state,
+                                 None, None, factor_max)
     start = abs(float(problem.x0[problem.plant.state_names.index(state)]))
     recoverable = largest_recoverable(problem, state, 0.02 * start or 1e-3)
     factor = required_limit(problem, factor_max)
-    return FeasibilityReport(problem, False, None, state, recoverable, factor, factor_max)
+    return FeasibilityReport(problem, outcome, reason, None, False, state, recoverable,
+                             factor, factor_max)
 
 
 def _bisect(feasible: Callable[[float], bool], good: float, bad: float, tol: float) -> float:

@@ -47,6 +47,14 @@ class Signal:
         times = [at for kind, at, *_ in self.parts if kind != "constant"]
         return min(times) if times else 0.0
 
+    @property
+    def end(self) -> float:
+        """Time of the last change (s): constant after it; 0 for a constant, inf for
+        an endless ramp."""
+        times = [at + (0.0 if kind == "step" else duration)
+                 for kind, at, _, duration, _ in self.parts if kind != "constant"]
+        return max(times, default=0.0)
+
     @staticmethod
     def constant(value: float) -> "Signal":
         return Signal((("constant", 0.0, float(value), np.inf, 0.0),))
