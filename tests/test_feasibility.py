@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from plants.balancing_robot import BalancingRobot
+from tuner import feasibility
 from tuner.feasibility import RecoveryProblem, check, min_time, solve
 from tuner.ops import NUMPY, Ops
 
@@ -79,6 +80,7 @@ def test_hold_voltage_matches_reference() -> None:
 @pytest.mark.slow
 def test_half_rad_is_infeasible(half_rad_report) -> None:
     assert not half_rad_report.feasible
+    assert half_rad_report.outcome == feasibility.INFEASIBLE
     assert half_rad_report.min_time is None
     assert half_rad_report.state == "theta"
     assert half_rad_report.lines()[0].startswith(
@@ -173,5 +175,23 @@ def test_double_integrator_bang_bang_time() -> None:
 def test_double_integrator_infeasible_when_too_short() -> None:
     problem = RecoveryProblem(DoubleIntegrator(), np.array([1.0, 0.0]), np.array([-1.0]),
                               np.array([1.0]), {"x": (0.0, 0.01)}, horizon=1.8)
-    assert not solve(problem).feasible
+    assert solve(problem).outcome == feasibility.INFEASIBLE
     assert min_time(problem) is None
+
+
+def test_solver_stopped_early_is_not_determined(monkeypatch) -> None:
+    # The 2 s bang-bang recovery is feasible; IPOPT cut off after 2 iterations must
+    # say nothing about it, neither feasible nor infeasible (a grid of its own, so
+    # the cached solvers keep their options).
+    monkeypatch.setitem(feasibility._IPOPT_OPTIONS, "max_iter", 2)
+    problem = RecoveryProblem(DoubleIntegrator(), np.array([1.0, 0.0]), np.array([-1.0]),
+                              np.array([1.0]), {"x": (0.0, 0.01)}, horizon=5.0, intervals=23)
+    result = solve(problem)
+    assert result.status == "Maximum_Iterations_Exceeded"
+    assert result.outcome == feasibility.UNDETERMINED
+    report = check(problem)
+    assert report.outcome == feasibility.UNDETERMINED
+    assert report.largest_recoverable is None and report.limit_factor is None
+    (line,) = report.lines()
+    assert line.startswith("not determined: IPOPT stopped without an answer "
+                           "(Maximum_Iterations_Exceeded, ")

@@ -271,6 +271,7 @@ class FeasibilityReport:
         else:
             out.append(f"input limit needed: {_format_inputs(plant, *self.required_inputs)} "
                        f"({self.limit_factor:.2f}x)")
+        out.append(f"proof: {self.reason}")
         return out
 
 

@@ -24,7 +24,8 @@ def witnesses(problem: Problem) -> dict[str, str]:
     Parameters
     ----------
     problem
-        The spec's problem; its start point is labelled ``the spec's start point``.
+        The spec's problem; its start point (the search's, so ``tune --start``
+        counts) is labelled ``the spec's start point``.
 
     Returns
     -------
@@ -33,7 +34,9 @@ def witnesses(problem: Problem) -> dict[str, str]:
         written, and no failure within the scenario's duration).
     """
     found: dict[str, str] = {}
-    candidates = [(problem, problem.values, "the spec's start point")]
+    start = problem.candidate_values(problem.space.start())
+    candidates = [(problem, {name: float(v[0]) for name, v in start.items()},
+                   "the spec's start point")]
     candidates += reference_controllers(problem)
     for other, values, label in candidates:
         outcome = evaluate_outcome(other, values, label)
