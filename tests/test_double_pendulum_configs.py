@@ -22,7 +22,7 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 @pytest.mark.parametrize("name", ["double_pendulum_pdpid", "double_pendulum_flc"])
 def test_config_tunes_to_meet_its_spec(tmp_path: Path, name: str) -> None:
     out = tmp_path / "run"
-    status = main(["tune", str(CONFIGS / f"{name}.yaml"), "--out", str(out), "--skip-check",
+    status = main(["tune", str(CONFIGS / f"{name}.yaml"), "--out", str(out),
                    "--quiet"])
     summary = json.loads((out / "summary.json").read_text())
     # Stable on the nominal plant, but not with the payload's CG 0.1 m lower: tune says so.

@@ -173,7 +173,7 @@ class RecoveryResult:
             return f"IPOPT stopped without an answer ({self.status}, " \
                    f"{self.solve_time:.1f} s)"
         if math.isinf(self.terminal_error):
-            return "IPOPT's trajectory left the state limits when re-integrated"
+            return "IPOPT's trajectory failed (left the state limits) when re-integrated"
         return f"IPOPT's trajectory missed the targets by {self.terminal_error:.2g} bands " \
                "when re-integrated"
 
@@ -738,7 +738,7 @@ def _verify(problem: RecoveryProblem, x: np.ndarray, u: np.ndarray, u_rest: np.n
     steps of at most ``_CHECK_STEP`` (all intervals as one batch). The defects are
     carried to the final time by the LQR-closed linearised interval maps
     ``closed_loop`` (N, n, n). Returns ``inf`` if a fine trajectory leaves the
-    state limits.
+    state limits or the plant reports it failed.
     """
     plant, n_int = problem.plant, problem.intervals
     h = problem.horizon / n_int
@@ -773,8 +773,12 @@ def _rk4_numpy(plant: Any, x: np.ndarray, u: np.ndarray,
 
 
 def _outside_limits(plant: Any, x: np.ndarray) -> bool:
-    """True if any row (K, n) is not finite or outside ``plant.state_limits``."""
+    """True if any row (K, n) is not finite, outside ``plant.state_limits`` or, for a
+    plant that defines ``failed``, failed (e.g. the payload at an end stop, which the
+    NLP's bounds do not know)."""
     if not np.all(np.isfinite(x)):
+        return True
+    if hasattr(plant, "failed") and np.any(plant.failed(x)):
         return True
     for name, (low, high) in plant.state_limits.items():
         value = x[:, plant.state_names.index(name)]
