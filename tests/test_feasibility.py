@@ -195,3 +195,21 @@ def test_solver_stopped_early_is_not_determined(monkeypatch) -> None:
     (line,) = report.lines()
     assert line.startswith("not determined: IPOPT stopped without an answer "
                            "(Maximum_Iterations_Exceeded, ")
+
+
+@pytest.mark.slow
+def test_double_pendulum_push_is_not_called_infeasible() -> None:
+    # Regression: on the seed-000 held push (80 N at link 1 from 1 s) IPOPT stops at its
+    # CPU limit, and that was reported as infeasible although the tuned PD-PID meets the
+    # scenario (tests/test_witness.py). Whatever IPOPT does here, it proves no infeasibility.
+    from pathlib import Path
+
+    from tuner.problem import build
+    from tuner.spec import load
+    from tuner.verdict import recovery_problem
+
+    config = Path(__file__).resolve().parent.parent / "configs" / "double_pendulum_pdpid.yaml"
+    problem = build(load(config))
+    held = [sc.name for sc in problem.spec.scenarios].index("held1")
+    result = solve(recovery_problem(problem, held))
+    assert result.outcome != feasibility.INFEASIBLE, result.status

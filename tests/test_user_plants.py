@@ -305,7 +305,12 @@ def test_a_user_plant_module_tunes_through_the_cli(tmp_path: Path) -> None:
                              str(tmp_path / "run")], capture_output=True, text=True,
                             cwd=ROOT, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "some input within the actuator limits meets it" in result.stdout  # CasADi side
+    assert "step: feasible: the spec's start point meets" in result.stdout
+    check = subprocess.run([sys.executable, "-m", "tuner", "check", str(spec)],
+                           capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert "minimum time to rest inside the targets: " in check.stdout  # CasADi side
+    assert "not determined" not in check.stdout
     summary = yaml.safe_load((tmp_path / "run" / "spec.yaml").read_text())
     assert summary["plant"]["module"] == "userplants.pendulum:Pendulum"
     assert summary["plant"]["params"] == {"c": 0.3}

@@ -4,7 +4,7 @@ Oracle: the tuned PD-PID's simulated held push (configs/double_pendulum_pdpid.ya
 80 N held at link 1 from 1 s) checked sample by sample against the scenario's
 settling bands and peak bounds, straight from the trace (not through
 objectives.specs). The seed-structure baseline misses them, so only the tuned
-controller can be the witness.
+controller can be the witness. Also how the verdict poses a seed-000 scenario.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 from tuner import feasibility
 from tuner.problem import Problem, build
 from tuner.spec import CompareSpec, load, read_gains_file
-from tuner.verdict import verdict
+from tuner.verdict import recovery_problem, verdict
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 TUNED = CONFIGS / "gains" / "double_pendulum_pdpid_tuned.yaml"
@@ -84,3 +84,13 @@ def test_push_scenarios_feasible_before_tune() -> None:
     assert {a.scenario: a.outcome for a in answers} == {
         name: feasibility.FEASIBLE
         for name in ("tilt", "held1", "held2", "pulse1", "pulse2", "lift", "yaw")}
+
+
+def test_lift_question_counts_from_the_window_start() -> None:
+    # The lift's Q reference ramps from 1 s, so its 2.5 s settling time ends at 3.5 s
+    # (the links' 5.5 s from 0 end later); the push lasts from 2 s to 2.5 s, so resting
+    # earlier than 2.5 s means nothing.
+    problem = build(load(CONFIGS / "double_pendulum_pdpid.yaml"))
+    lift = recovery_problem(problem, [sc.name for sc in problem.spec.scenarios].index("lift"))
+    assert lift.horizon == pytest.approx(3.5)
+    assert lift.steady_from == pytest.approx(2.5)
