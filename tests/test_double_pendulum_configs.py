@@ -29,7 +29,7 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 @pytest.mark.parametrize("name", ["double_pendulum_pdpid", "double_pendulum_flc"])
 def test_config_tunes_to_meet_its_spec(tmp_path: Path, name: str) -> None:
     out = tmp_path / "run"
-    status = main(["tune", str(CONFIGS / f"{name}.yaml"), "--out", str(out), "--skip-check",
+    status = main(["tune", str(CONFIGS / f"{name}.yaml"), "--out", str(out),
                    "--quiet"])
     summary = json.loads((out / "summary.json").read_text())
     # The search screens every plant of stability.variations: the design is stable (its
