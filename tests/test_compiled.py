@@ -46,8 +46,8 @@ def test_compiled_matches_numpy_including_rows_that_fall() -> None:
                                          problem.measured, schedule)
     assert np.isfinite(expected.failed_at).sum() == 2  # the paper's gains fall in both scenarios
     np.testing.assert_array_equal(got.failed_at, expected.failed_at)
-    np.testing.assert_allclose(got.x, expected.x, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(got.u, expected.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got.x, expected.x, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(got.u, expected.u, rtol=1e-13, atol=1e-13)
     np.testing.assert_array_equal(got.r, expected.r)
 
 
@@ -60,7 +60,7 @@ def test_plant_parameters_vary_per_row_and_threads_do_not_change_results() -> No
     one, two = (compile_loop(problem, threads=t).simulate(
         plant, problem.controller, params, x0, problem.measured, schedule) for t in (1, 2))
     np.testing.assert_array_equal(one.x, two.x)
-    np.testing.assert_allclose(one.x, expected.x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(one.x, expected.x, rtol=1e-13, atol=1e-13)
     assert len({round(float(v), 6) for v in one.x[:4, -1, 0]}) == 4  # the masses matter
 
 

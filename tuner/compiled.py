@@ -34,74 +34,78 @@ import numpy as np
 
 from plants.contract import has_outputs
 from tuner.errors import SpecError
+from tuner.lanes import lanes_source
 from tuner.simulate import Schedule, Trace, simulate
 
 __all__ = ["CompiledLoop", "check_backend", "compiler_available", "compile_loop", "obstacle",
            "simulator"]
 
-#: Loops the generated ``sample`` over rows (OpenMP) and samples, with failure freezing.
+#: Runs the generated ``sample_lanes`` over blocks of LANES rows (OpenMP threads over
+#: blocks) and over the samples, with failure freezing. The sizes are ``#define``d first.
 DRIVER = r"""
-#include <math.h>
-#include <stdlib.h>
-#include <string.h>
-
-int rollout(int rows, int n_samples, int n_threads,
-            int nz, int nx, int np_, int nq, int nr, int nd, int nu,
-            const double* z0, const double* p, const double* q,
-            const double* r, const double* d, const long* scenario, int n_scenarios,
-            const double* low, const double* high, double dt,
-            double* xs, double* us, double* failed_at) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  sample_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  int error = 0;
-  #pragma omp parallel for num_threads(n_threads) schedule(static)
-  for (int row = 0; row < rows; ++row) {
-    casadi_int* iw = malloc(sizeof(casadi_int) * (sz_iw + 1));
-    double* w = malloc(sizeof(double) * (sz_w + 1));
-    double* z = malloc(sizeof(double) * 2 * nz);
-    double* u = malloc(sizeof(double) * nu);
-    double* z_next = z + nz;
-    const double* arg[5];
-    double* res[2];
-    memcpy(z, z0 + (size_t)row * nz, sizeof(double) * nz);
-    long s = scenario[row];
-    double* x_out = xs + (size_t)row * (n_samples + 1) * nx;
-    double* u_out = us + (size_t)row * (n_samples + 1) * nu;
-    failed_at[row] = INFINITY;
-    for (int k = 0; k <= n_samples; ++k) {
-      arg[0] = z;
-      arg[1] = p + (size_t)row * np_;
-      arg[2] = r + ((size_t)k * n_scenarios + s) * nr;
-      arg[3] = d + ((size_t)(k < n_samples ? k : 0) * n_scenarios + s) * nd;
-      arg[4] = q + (size_t)row * nq;
-      res[0] = z_next;
-      res[1] = u;
-      if (sample(arg, res, iw, w, 0)) { error = 1; }
-      memcpy(x_out + (size_t)k * nx, z, sizeof(double) * nx);
-      memcpy(u_out + (size_t)k * nu, u, sizeof(double) * nu);
-      if (k == n_samples) break;
-      int dead = 0;
-      for (int i = 0; i < nx; ++i) {
-        double v = z_next[i];
-        if (!isfinite(v) || v <= low[i] || v >= high[i]) dead = 1;
-      }
-      if (dead) {
-        failed_at[row] = (k + 1) * dt;
-        for (int j = k + 1; j <= n_samples; ++j) {
-          memcpy(x_out + (size_t)j * nx, z, sizeof(double) * nx);
-          memcpy(u_out + (size_t)j * nu, u, sizeof(double) * nu);
-        }
-        break;
-      }
-      memcpy(z, z_next, sizeof(double) * nz);
+void rollout(int rows, int n_samples, int n_threads,
+             const double* z0, const double* p, const double* q,
+             const double* r, const double* d, const long* scenario, int n_scenarios,
+             const double* low, const double* high, double dt,
+             double* xs, double* us, double* failed_at) {
+  int blocks = (rows + LANES - 1) / LANES;
+  #pragma omp parallel for num_threads(n_threads) schedule(dynamic, 1)
+  for (int b = 0; b < blocks; ++b) {
+    double z[NZ * LANES], z_next[NZ * LANES], u[NU * LANES];
+    double pb[NP * LANES], qb[NQ * LANES], rb[NR * LANES], db[ND * LANES];
+    long row[LANES];
+    int alive[LANES], n_alive = 0;
+    for (int l = 0; l < LANES; ++l) {
+      long i = (long)b * LANES + l;
+      alive[l] = i < rows;  /* lanes past the last row repeat it and record nothing */
+      n_alive += alive[l];
+      row[l] = alive[l] ? i : rows - 1;
+      for (int j = 0; j < NZ; ++j) z[j * LANES + l] = z0[row[l] * NZ + j];
+      for (int j = 0; j < NP; ++j) pb[j * LANES + l] = p[row[l] * NP + j];
+      for (int j = 0; j < NQ; ++j) qb[j * LANES + l] = q[row[l] * NQ + j];
+      if (alive[l]) failed_at[i] = INFINITY;
     }
-    free(iw); free(w); free(z); free(u);
+    for (int k = 0; k <= n_samples && n_alive; ++k) {
+      for (int l = 0; l < LANES; ++l) {
+        long s = scenario[row[l]];
+        const double* rk = r + ((size_t)k * n_scenarios + s) * NR;
+        const double* dk = d + ((size_t)(k < n_samples ? k : 0) * n_scenarios + s) * ND;
+        for (int j = 0; j < NR; ++j) rb[j * LANES + l] = rk[j];
+        for (int j = 0; j < ND; ++j) db[j * LANES + l] = dk[j];
+      }
+      sample_lanes(z, pb, rb, db, qb, z_next, u);
+      for (int l = 0; l < LANES; ++l) {
+        if (!alive[l]) continue;
+        int dead = 0;
+        for (int j = 0; j < NX && k < n_samples; ++j) {
+          double v = z_next[j * LANES + l];
+          if (!isfinite(v) || v <= low[j] || v >= high[j]) dead = 1;
+        }
+        /* a failed row holds its last good state and inputs to the end */
+        int last = dead ? n_samples : k;
+        double* x_out = xs + (size_t)row[l] * (n_samples + 1) * NX;
+        double* u_out = us + (size_t)row[l] * (n_samples + 1) * NU;
+        for (int m = k; m <= last; ++m) {
+          for (int j = 0; j < NX; ++j) x_out[(size_t)m * NX + j] = z[j * LANES + l];
+          for (int j = 0; j < NU; ++j) u_out[(size_t)m * NU + j] = u[j * LANES + l];
+        }
+        if (dead) {
+          failed_at[row[l]] = (k + 1) * dt;
+          alive[l] = 0;
+          --n_alive;
+        } else {
+          for (int j = 0; j < NZ; ++j) z[j * LANES + l] = z_next[j * LANES + l];
+        }
+      }
+    }
   }
-  return error;
 }
 """
 
-FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared", "-fopenmp")
+#: Points per call of the generated sample: 8 doubles fill one AVX-512 register.
+LANES = 8
+
+FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-fopenmp")
 
 
 def compiler_available() -> bool:
@@ -166,15 +170,11 @@ class CompiledLoop:
         us = np.empty((n_rows, n_samples + 1, n_u))
         failed_at = np.empty(n_rows)
         scenario = np.ascontiguousarray(rows, dtype=np.int_)
-        n_d = disturbances.shape[2] * disturbances.shape[3]
-        status = self.library.rollout(
-            n_rows, n_samples, self.threads, self.n_z, n_x, len(self.names), q.shape[1],
-            references.shape[2], n_d, n_u, _ptr(z0), _ptr(p), _ptr(q), _ptr(references),
+        self.library.rollout(
+            n_rows, n_samples, self.threads, _ptr(z0), _ptr(p), _ptr(q), _ptr(references),
             _ptr(disturbances), scenario.ctypes.data_as(ctypes.c_void_p), references.shape[1],
             _ptr(low), _ptr(high), ctypes.c_double(controller.dt), _ptr(xs), _ptr(us),
             _ptr(failed_at))
-        if status:
-            raise RuntimeError("the compiled closed loop reported an evaluation error")
         rs = schedule.references.transpose(1, 0, 2)[rows]
         return Trace(schedule.t, xs, us, rs, failed_at)
 
@@ -197,12 +197,15 @@ def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
     loop = closed_loop(problem, symbolic_plant, symbols)
     inputs = loop.sample.sx_in()
     sample = ca.Function("sample", inputs, loop.sample.call(inputs)[:2])  # z_next, u
-    generator = ca.CodeGenerator("sample.c", {"with_header": False, "casadi_int": "long long int"})
-    generator.add(sample)
-    source = generator.dump() + DRIVER
+    sizes = {"LANES": LANES, "NZ": sample.nnz_in(0), "NX": len(problem.plant.state_names),
+             "NP": sample.nnz_in(1), "NR": sample.nnz_in(2), "ND": sample.nnz_in(3),
+             "NQ": sample.nnz_in(4), "NU": sample.size1_out(1)}
+    source = ("#include <math.h>\n#include <string.h>\n"
+              + "".join(f"#define {name} {value}\n" for name, value in sizes.items())
+              + lanes_source(sample, "sample_lanes") + DRIVER)
     library = _build(source)
-    library.rollout.restype = ctypes.c_int
-    library.rollout.argtypes = ([ctypes.c_int] * 10 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
+    library.rollout.restype = None
+    library.rollout.argtypes = ([ctypes.c_int] * 3 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
                                 + [ctypes.c_void_p] * 2 + [ctypes.c_double]
                                 + [ctypes.c_void_p] * 3)
     return CompiledLoop(library, loop.names, fields, loop.sample.size1_in(0),
