@@ -2,88 +2,162 @@
 
 Run from the repository root::
 
-    python benchmarks/executors.py               # popsize 64 and 256, 2 workers
+    python benchmarks/executors.py               # popsize 64, 256 and 1024, 2 workers
     python benchmarks/executors.py --workers 4 --popsizes 64 --repeats 5
 
 The work is one generation of ``configs/balancing_robot_pid.yaml`` as tuning
 sees it: K candidates (K = the popsize) drawn as CMA-ES draws its first
 generation (the start plus 0.3 standard normal steps, clipped into the unit
 cube), each simulated on both 10 s scenarios and scored (`Problem.loss`). A
-simulation is one candidate on every scenario, as the budget counts them. The
-processes pool is started and warmed up (every worker has built the problem)
-before timing; each executor's time is the best of ``--repeats`` calls. The
-script also checks that both executors return bit-identical losses.
+simulation is one candidate on every scenario, as the budget counts them.
 
-On a shared machine the wall-clock ratio says more about the other processes than
-about tuner, so the script also prints the ratio the split can reach on free cores:
-the CPU time of the whole batch over the CPU time of one worker's chunk, both
-measured in this process (``time.process_time``). Every chunk pays the simulation's
-per-step Python overhead in full, so this bound is below the number of workers.
+Both simulation backends are measured. On the compiled one the thread counts
+matter, so each line states them:
+
+- ``serial, T threads``: the default, the compiled rows on T = one OpenMP thread
+  per core (the metrics are NumPy, in one thread);
+- ``serial, 1 thread``: the same with ``OMP_NUM_THREADS=1``, the work that the
+  processes executor splits;
+- ``processes, W x t``: W workers of t = cores // W threads each (what the
+  executor gives its workers, so that they do not oversubscribe the cores).
+
+The NumPy backend runs in one thread whatever the executor. The processes pool
+is started and warmed up (every worker has built the problem) before timing.
+Each time is the best of ``--repeats`` calls. The serial lines also give the CPU
+time of this process, and the processes line that of the busiest worker (read
+with psutil, if installed), which a loaded machine inflates less than the wall
+time. The ratios are wall-time throughputs, processes over serial. On a shared
+machine they say as much about the other processes as about tuner (Linux shares
+the CPU fairly between sessions, so the workers of one session compete for that
+session's share), so the load average is printed before and after, and the note
+adds the ratio on free cores: serial's CPU time over the busiest worker's. The
+script also checks that every executor and thread count returns bit-identical
+losses.
 
 This is a benchmark, not a test: it prints a table and never fails on a timing.
-The machine may be shared, so it prints the load average beside the numbers.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import os
 import sys
 import time
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sim import ROOT, best_time, print_environment  # noqa: E402  (also puts ROOT on sys.path)
+from sim import ROOT, print_environment  # noqa: E402  (also puts ROOT on sys.path)
 
-from tuner.executors import ExecutorSpec, open_executor  # noqa: E402
-from tuner.problem import build  # noqa: E402
-from tuner.spec import load  # noqa: E402
+from tuner.compiled import available_cores  # noqa: E402
+from tuner.executors import ExecutorSpec, open_executor, worker_threads  # noqa: E402
+from tuner.problem import Problem, build  # noqa: E402
+from tuner.spec import Spec, load  # noqa: E402
 
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
 
 
-def cpu_time(fn, repeats: int) -> float:
-    """Least CPU time of this process over ``repeats`` calls of ``fn``, s."""
-    times = []
+def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
+    """Least wall and CPU time of this process over ``repeats`` calls, s; the last result."""
+    wall, cpu, result = np.inf, np.inf, None
     for _ in range(repeats):
-        start = time.process_time()
+        w, c = time.perf_counter(), time.process_time()
+        result = fn()
+        wall = min(wall, time.perf_counter() - w)
+        cpu = min(cpu, time.process_time() - c)
+    return wall, cpu, result
+
+
+def worker_cpu(fn: Callable[[], Any], repeats: int) -> float:
+    """Least CPU time of the busiest child process over ``repeats`` calls, s (nan: no psutil)."""
+    try:
+        import psutil
+    except ImportError:
+        return float("nan")
+
+    def cpu() -> dict[int, float]:
+        times = {}
+        for child in psutil.Process().children():
+            with contextlib.suppress(psutil.Error):
+                t = child.cpu_times()
+                times[child.pid] = t.user + t.system
+        return times
+
+    best = np.inf
+    for _ in range(repeats):
+        before = cpu()
         fn()
-        times.append(time.process_time() - start)
-    return min(times)
+        after = cpu()
+        best = min(best, max(after[p] - before.get(p, 0.0) for p in after))
+    return best
+
+
+def problem_with(spec: Spec, threads: int | None) -> Problem:
+    """``spec``'s problem, its compiled loop built with ``threads`` (None: the default)."""
+    saved = os.environ.pop("OMP_NUM_THREADS", None)
+    if threads is not None:
+        os.environ["OMP_NUM_THREADS"] = str(threads)
+    try:
+        problem = build(spec)
+        problem.loss(problem.space.start()[None])  # compile, linearise: off the clock
+    finally:
+        os.environ.pop("OMP_NUM_THREADS", None)
+        if saved is not None:
+            os.environ["OMP_NUM_THREADS"] = saved
+    return problem
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--popsizes", type=int, nargs="+", default=[64, 256])
+    parser.add_argument("--popsizes", type=int, nargs="+", default=[64, 256, 1024])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
 
-    spec = load(CONFIG)
-    problem = build(spec)
-    rng = np.random.default_rng(spec.seed)
-    start = problem.space.start()
+    cores = available_cores()
+    per_worker = worker_threads(args.workers)
     print_environment()
-    print(f"{CONFIG.name}: {problem.n_scenarios} scenarios of "
-          f"{max(s.duration for s in spec.scenarios):g} s at {spec.controller.dt * 1e3:g} ms")
-    print(f"{'popsize':>8} {'serial sims/s':>14} {'processes sims/s':>17} {'ratio':>6} "
-          f"{'free-core bound':>15} {'identical':>9}")
-    with open_executor(spec, ExecutorSpec("processes", args.workers)) as pool:
-        parallel = pool.objective(problem)
-        parallel(np.tile(start, (args.workers, 1)))  # every worker has built the problem
-        for k in args.popsizes:
-            Z = np.clip(start + 0.3 * rng.standard_normal((k, problem.space.dim)), 0.0, 1.0)
-            t_serial, serial_losses = best_time(lambda: problem.loss(Z), args.repeats)
-            t_pool, pool_losses = best_time(lambda: parallel(Z), args.repeats)
-            chunk = Z[: -(-k // args.workers)]
-            bound = cpu_time(lambda: problem.loss(Z), args.repeats) / cpu_time(
-                lambda: problem.loss(chunk), args.repeats)
-            print(f"{k:8d} {k / t_serial:14.1f} {k / t_pool:17.1f} {t_serial / t_pool:6.2f} "
-                  f"{bound:15.2f} {str(np.array_equal(serial_losses, pool_losses)):>9}")
-    print(f"processes: {args.workers} workers (target: ratio >= 1.7 on 2 cores); "
-          f"load average {os.getloadavg()[0]:.2f} after")
+    base = load(CONFIG)
+    print(f"{CONFIG.name}: {len(base.scenarios)} scenarios of "
+          f"{max(s.duration for s in base.scenarios):g} s at {base.controller.dt * 1e3:g} ms; "
+          f"{cores} cores; processes: {args.workers} workers x {per_worker} thread(s)")
+    print(f"{'backend':<9} {'K':>5} {'executor':<22} {'sims/s':>8} {'wall s':>7} {'cpu s':>7}"
+          f"  note")
+    for backend in ("compiled", "numpy"):
+        spec = dataclasses.replace(base, backend=backend)
+        serial = {"numpy": {"serial, 1 thread": problem_with(spec, None)}, "compiled": {
+            f"serial, {cores} threads": problem_with(spec, None),
+            "serial, 1 thread": problem_with(spec, 1)}}[backend]
+        problem = next(iter(serial.values()))
+        rng = np.random.default_rng(spec.seed)
+        start = problem.space.start()
+        with open_executor(spec, ExecutorSpec("processes", args.workers)) as pool:
+            parallel = pool.objective(problem)
+            parallel(np.tile(start, (args.workers, 1)))  # every worker has built the problem
+            for k in args.popsizes:
+                Z = np.clip(start + 0.3 * rng.standard_normal((k, problem.space.dim)), 0.0, 1.0)
+                walls, cpus, losses = {}, {}, []
+                for label, candidate in serial.items():
+                    wall, cpu, loss = timed(lambda: candidate.loss(Z), args.repeats)
+                    walls[label], cpus[label], losses = wall, cpu, losses + [loss]
+                    print(f"{backend:<9} {k:>5} {label:<22} {k / wall:8.1f} {wall:7.3f} "
+                          f"{cpu:7.3f}", flush=True)
+                label = f"processes, {args.workers} x {per_worker}"
+                wall, _, loss = timed(lambda: parallel(Z), args.repeats)
+                busiest = worker_cpu(lambda: parallel(Z), args.repeats)
+                losses.append(loss)
+                ratios = ", ".join(f"{walls[s] / wall:.2f}x {s}" for s in walls)
+                same = all(np.array_equal(losses[0], other) for other in losses[1:])
+                free = cpus["serial, 1 thread"] / busiest
+                print(f"{backend:<9} {k:>5} {label:<22} {k / wall:8.1f} {wall:7.3f} "
+                      f"{busiest:7.3f}  {ratios}; free cores {free:.2f}x serial, 1 thread; "
+                      f"losses identical: {same}", flush=True)
+    print(f"target: processes on 2 cores >= 1.7x serial; load average "
+          f"{os.getloadavg()[0]:.2f} after")
 
 
 if __name__ == "__main__":

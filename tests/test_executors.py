@@ -13,6 +13,8 @@ import yaml
 from test_cli import small_spec
 from tuner.cli import main
 from tuner.errors import SpecError
+from tuner import executors
+from tuner.compiled import available_cores, compiler_available, default_threads
 from tuner.executors import ExecutorSpec, open_executor, override, read_executor
 from tuner.problem import build
 from tuner.reader import Node
@@ -130,3 +132,21 @@ def test_missing_dask_is_a_clear_error(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "distributed", None)  # import fails
     with pytest.raises(SpecError, match=r"dask is not installed: pip install 'tuner\[dask\]'"):
         open_executor(load(small_spec(tmp_path)), ExecutorSpec("dask"))
+
+
+def test_local_workers_share_the_cores_out_among_their_compiled_threads(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No oversubscription: a pool worker's compiled loop gets cores // workers threads."""
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    assert default_threads() == available_cores()
+    assert executors.worker_threads(1) == available_cores()
+    assert executors.worker_threads(4 * available_cores()) == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert default_threads() == 3
+    if not compiler_available():
+        return
+    monkeypatch.setattr(executors, "_PROBLEMS", {})
+    monkeypatch.setattr(executors.signal, "signal", lambda *args: None)
+    executors._install(load(small_spec(tmp_path)), 1)  # as the pool's initializer does
+    problem = executors._PROBLEMS[executors._INSTALLED]
+    assert problem.backend == "compiled" and problem.simulator.__self__.threads == 1

@@ -1,13 +1,21 @@
 """The batched simulation as compiled C: CasADi generates the sample, a small driver loops it.
 
 The closed-loop sample of ``tuner.rollout`` (the same plant and controller
-formulas the NumPy simulation runs) is generated as C by CasADi's
-``CodeGenerator``. A driver of a few dozen lines (``DRIVER`` below) runs it over
-every row and sample with OpenMP threads over rows and keeps the NumPy
-simulation's bookkeeping: a row whose state leaves the plant's ``state_limits``
-or stops being finite is frozen at its last good state with its inputs held, and
-its failure time recorded. Rows are independent, so the result does not depend
-on the number of threads.
+formulas the NumPy simulation runs) is written as C over ``LANES`` rows at once
+(``tuner.lanes``: vector loops over SIMD lanes, each lane doing one row's scalar
+operations in the same order). A driver of a few dozen lines (``DRIVER`` below)
+runs it over blocks of rows and over the samples, with OpenMP threads over the
+blocks, and keeps the NumPy simulation's bookkeeping: a row whose state leaves
+the plant's ``state_limits`` or stops being finite is frozen at its last good
+state with its inputs held, and its failure time recorded. Rows are independent,
+so the result does not depend on the number of threads or on a row's block. It
+is compiled without contracting ``a * b + c`` into fused multiply-adds, as NumPy
+computes, so the results are those of the NumPy backend bit for bit wherever
+NumPy's ``sin`` and ``cos`` are the C library's.
+
+The number of threads is ``OMP_NUM_THREADS`` if set, else one per core this
+process may run on; the ``processes`` and ``dask`` LocalCluster executors set it
+in their workers so that workers times threads stays within the cores.
 
 The plant's numeric parameters are inputs of the generated code, so one compiled
 library serves every scenario override and every sampled plant variant. The
@@ -37,11 +45,11 @@ from tuner.errors import SpecError
 from tuner.lanes import lanes_source
 from tuner.simulate import Schedule, Trace, simulate
 
-__all__ = ["CompiledLoop", "check_backend", "compiler_available", "compile_loop", "obstacle",
-           "simulator"]
+__all__ = ["CompiledLoop", "available_cores", "check_backend", "compiler_available",
+           "compile_loop", "default_threads", "obstacle", "simulator"]
 
 #: Runs the generated ``sample_lanes`` over blocks of LANES rows (OpenMP threads over
-#: blocks) and over the samples, with failure freezing. The sizes are ``#define``d first.
+#: blocks) and over the samples, with failure freezing. Sizes are ``#define``d first.
 DRIVER = r"""
 void rollout(int rows, int n_samples, int n_threads,
              const double* z0, const double* p, const double* q,
@@ -105,12 +113,27 @@ void rollout(int rows, int n_samples, int n_threads,
 #: Points per call of the generated sample: 8 doubles fill one AVX-512 register.
 LANES = 8
 
-FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-fopenmp")
+#: No ``-ffp-contract``: fused multiply-adds round differently from NumPy's separate steps.
+FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared",
+         "-fopenmp")
 
 
 def compiler_available() -> bool:
     """True when a C compiler (``$CC``, else ``cc``) is on the PATH."""
     return shutil.which(os.environ.get("CC", "cc")) is not None
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def default_threads() -> int:
+    """Threads of a compiled loop: ``OMP_NUM_THREADS`` if set, else ``available_cores()``."""
+    value = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+    return int(value) if value.isdigit() and int(value) > 0 else available_cores()
 
 
 def _numeric_fields(plant: Any) -> tuple[str, ...]:
@@ -133,6 +156,8 @@ class CompiledLoop:
         Plant parameters the library reads per row, in order.
     n_z
         Closed-loop state size (plant state then controller state).
+    threads
+        OpenMP threads ``simulate`` runs its blocks of rows on.
     """
 
     library: Any
@@ -185,7 +210,10 @@ def _ptr(a: np.ndarray) -> ctypes.c_void_p:
 
 
 def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
-    """Generate, compile (or take from the cache) and load the closed loop of ``problem``."""
+    """Generate, compile (or take from the cache) and load the closed loop of ``problem``.
+
+    ``threads`` defaults to ``default_threads()``.
+    """
     import casadi as ca
 
     from tuner.rollout import closed_loop
@@ -209,7 +237,7 @@ def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
                                 + [ctypes.c_void_p] * 2 + [ctypes.c_double]
                                 + [ctypes.c_void_p] * 3)
     return CompiledLoop(library, loop.names, fields, loop.sample.size1_in(0),
-                        threads or os.cpu_count() or 1)
+                        threads or default_threads())
 
 
 @lru_cache(maxsize=None)

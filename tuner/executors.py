@@ -12,7 +12,11 @@ An executor turns a Problem into the optimisers' batched objective
   cluster at ``address``, or of a LocalCluster on 127.0.0.1 when none is given.
 
 Each worker builds the Problem once from the resolved spec and then receives
-only the stage's space and fixed values with its rows. Every row is simulated
+only the stage's space and fixed values with its rows. The compiled simulation
+backend runs its rows on OpenMP threads, one per core in ``serial``; the local
+pools (``processes``, a dask LocalCluster) give each worker ``cores // workers``
+of them (``OMP_NUM_THREADS``), so that the workers' threads do not outnumber the
+cores. Workers of a remote dask cluster use their own ``OMP_NUM_THREADS``. Every row is simulated
 independently of the others in its batch (the batched NumPy arithmetic is
 row-wise; `tests/test_executors.py` checks that losses do not depend on the
 batch size), so every executor gives bit-identical losses and the same seed the
@@ -31,6 +35,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
+from tuner.compiled import available_cores
 from tuner.errors import SpecError
 from tuner.reader import Node
 
@@ -39,7 +44,7 @@ if TYPE_CHECKING:
     from tuner.spec import Spec
 
 __all__ = ["EXECUTORS", "ExecutorSpec", "read_executor", "override", "Executor",
-           "open_executor"]
+           "open_executor", "worker_threads"]
 
 EXECUTORS = ("serial", "processes", "dask")
 
@@ -140,17 +145,23 @@ def open_executor(spec: Spec, chosen: ExecutorSpec) -> Executor:
     """Start the executor ``chosen`` for ``spec``'s problem (close it, or use ``with``)."""
     if chosen.name == "serial":
         return Executor()
-    workers = chosen.workers or os.cpu_count() or 1
+    workers = chosen.workers or available_cores()
+    threads = worker_threads(workers)
     if chosen.name == "processes":
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_install, initargs=(spec,))
+                                   initializer=_install, initargs=(spec, threads))
         return Executor(workers, lambda space, values, Z: pool.submit(
             _chunk_loss, _INSTALLED, None, space, values, Z),
             lambda: pool.shutdown(cancel_futures=True))
-    return _dask(spec, chosen, workers)
+    return _dask(spec, chosen, workers, threads)
 
 
-def _dask(spec: Spec, chosen: ExecutorSpec, workers: int) -> Executor:
+def worker_threads(workers: int) -> int:
+    """Compiled-backend threads in each of ``workers`` local workers: the cores shared out."""
+    return max(1, available_cores() // workers)
+
+
+def _dask(spec: Spec, chosen: ExecutorSpec, workers: int, threads: int) -> Executor:
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -158,7 +169,8 @@ def _dask(spec: Spec, chosen: ExecutorSpec, workers: int) -> Executor:
                         "pip install 'tuner[dask]' (or 'dask[distributed]')") from None
     if chosen.address is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None)
+                               host="127.0.0.1", dashboard_address=None,
+                               env={"OMP_NUM_THREADS": str(threads)})
         client = Client(cluster)
     else:
         cluster = None
@@ -182,12 +194,15 @@ def _dask(spec: Spec, chosen: ExecutorSpec, workers: int) -> Executor:
 # --- in the workers ------------------------------------------------------------------------
 
 _PROBLEMS: dict[str, Problem] = {}
+#: The current stage of each problem: its space, fixed values and Problem.
+_STAGES: dict[str, tuple[Any, dict[str, float], Problem]] = {}
 _INSTALLED = "installed"
 
 
-def _install(spec: Spec) -> None:
-    """Pool initializer: build the problem once; leave Ctrl-C to the parent."""
+def _install(spec: Spec, threads: int) -> None:
+    """Pool initializer: ``threads`` per compiled loop; build the problem; leave Ctrl-C alone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ["OMP_NUM_THREADS"] = str(threads)
     _problem(_INSTALLED, spec)
 
 
@@ -202,6 +217,13 @@ def _problem(key: str, spec: Spec | None) -> Problem:
 
 def _chunk_loss(key: str, spec: Spec | None, space: Any, values: dict[str, float],
                 Z: np.ndarray) -> np.ndarray:
-    """Losses of rows ``Z`` for the worker's problem with ``space`` and fixed ``values``."""
-    problem = dataclasses.replace(_problem(key, spec), space=space, values=values)
-    return problem.loss(Z)
+    """Losses of rows ``Z`` for the worker's problem with ``space`` and fixed ``values``.
+
+    The stage's problem is kept while the stage lasts: a new one would build its
+    simulator (a compiled loop's C source) and stability screen again for every chunk.
+    """
+    stage = _STAGES.get(key)
+    if stage is None or stage[0] != space or stage[1] != values:
+        problem = dataclasses.replace(_problem(key, spec), space=space, values=values)
+        stage = _STAGES[key] = (space, values, problem)
+    return stage[2].loss(Z)

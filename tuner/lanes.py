@@ -145,7 +145,7 @@ def _loops(statements: list[_Statement]) -> list[_Loop]:
 
 
 def lanes_source(function: Any, name: str) -> str:
-    """C source of ``static void name(in0, ..., out0, ...)`` evaluating ``function`` on LANES points.
+    """C source of ``static void name(in0, ..., out0, ...)``: ``function`` on LANES points.
 
     Parameters
     ----------
