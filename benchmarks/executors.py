@@ -44,14 +44,13 @@ import contextlib
 import dataclasses
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sim import ROOT, print_environment  # noqa: E402  (also puts ROOT on sys.path)
+from sim import ROOT, print_environment, timed  # noqa: E402  (also puts ROOT on sys.path)
 
 from tuner.compiled import available_cores  # noqa: E402
 from tuner.executors import ExecutorSpec, open_executor, worker_threads  # noqa: E402
@@ -59,17 +58,6 @@ from tuner.problem import Problem, build  # noqa: E402
 from tuner.spec import Spec, load  # noqa: E402
 
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
-
-
-def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
-    """Least wall and CPU time of this process over ``repeats`` calls, s; the last result."""
-    wall, cpu, result = np.inf, np.inf, None
-    for _ in range(repeats):
-        w, c = time.perf_counter(), time.process_time()
-        result = fn()
-        wall = min(wall, time.perf_counter() - w)
-        cpu = min(cpu, time.process_time() - c)
-    return wall, cpu, result
 
 
 def worker_cpu(fn: Callable[[], Any], repeats: int) -> float:

@@ -13,7 +13,10 @@ fixed stabilising gain set. Methods:
 * ``tuner numpy`` and ``tuner compiled``: ``Problem.simulate`` on K = 1, 64, 1024
   candidates in one batched call (candidate 0 has the exact gains, the others are
   perturbed by at most 0.5 %), on each ``simulation.backend`` (``tuner.compiled``:
-  the same formulas as generated C, OpenMP threads over rows).
+  the same formulas as generated C, 8 rows per SIMD call, OpenMP threads over
+  blocks of rows: ``OMP_NUM_THREADS``, else one per core). The notes give the CPU
+  time of the process too (all threads), which a loaded machine inflates less
+  than the wall time.
 * ``solve_ivp``: ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) on the
   same plant dynamics (NumPy backend, one ``(1, n)`` row) between controller
   samples, with the tuner's own ``LoopController.step`` every 1 ms, so the control
@@ -45,6 +48,7 @@ from scipy.integrate import solve_ivp
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from tuner.compiled import default_threads  # noqa: E402
 from tuner.controllers.loops import mixing_name  # noqa: E402
 from tuner.ops import NUMPY  # noqa: E402
 from tuner.problem import Problem, build  # noqa: E402
@@ -93,14 +97,22 @@ def batch_values(problem: Problem, k: int) -> dict[str, np.ndarray]:
     return out
 
 
-def best_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    """Best wall time over ``repeats`` calls (time.perf_counter) and the last result."""
-    best, result = np.inf, None
+def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
+    """Least wall time and least CPU time of this process (all its threads) over
+    ``repeats`` calls, s, and the last result."""
+    wall, cpu, result = np.inf, np.inf, None
     for _ in range(repeats):
-        start = time.perf_counter()
+        w, c = time.perf_counter(), time.process_time()
         result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
+        wall = min(wall, time.perf_counter() - w)
+        cpu = min(cpu, time.process_time() - c)
+    return wall, cpu, result
+
+
+def best_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    """Least wall time over ``repeats`` calls, s, and the last result."""
+    wall, _, result = timed(fn, repeats)
+    return wall, result
 
 
 # --- alternative (a): scipy solve_ivp between the tuner controller's samples ---------------
@@ -267,13 +279,14 @@ def main(argv: list[str] | None = None) -> int:
         label = f"tuner {backend} (RK4 {ms})"
         if backend == "compiled":
             candidate.simulator  # compile (or load from the cache) before timing
-            label = f"tuner compiled ({os.cpu_count()} threads)"
+            label = f"tuner compiled ({default_threads()} threads)"
         for k in BATCHES:
             values = batch_values(candidate, k)
             repeats = 3 if k < TARGET_K else 2
-            seconds, trace = best_time(lambda: candidate.simulate(values), repeats)
+            seconds, cpu, trace = timed(lambda: candidate.simulate(values), repeats)
             failed = int(np.isfinite(trace.failed_at).sum())
-            note = f"best of {repeats}" + (f"; {failed} of {k} rows fell" if failed else "")
+            note = (f"best of {repeats}; CPU {cpu / k * 1e3:.3f} ms/candidate"
+                    + (f"; {failed} of {k} rows fell" if failed else ""))
             rows.append((label, k, seconds / k, note))
             print(f"  {label} K={k}: {seconds:.3f} s per call", flush=True)
             if k == 1 and backend == "numpy":

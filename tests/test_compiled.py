@@ -37,14 +37,17 @@ def _batch(problem, rows_of: list[dict[str, float]]) -> tuple:
     return params, x0, dataclasses.replace(problem.schedule, rows=rows), rows
 
 
-def test_compiled_matches_numpy_including_rows_that_fall() -> None:
+@pytest.mark.parametrize("candidates", [[TUNED, PAPER, {}], [TUNED, PAPER, {}, PAPER, TUNED]],
+                         ids=["6 rows, one per call", "10 rows, a block of 8 and one of 2"])
+def test_compiled_matches_numpy_including_rows_that_fall(candidates: list) -> None:
     problem = build(spec_module.load(CONFIG))
-    params, x0, schedule, rows = _batch(problem, [TUNED, PAPER, {}])
+    params, x0, schedule, rows = _batch(problem, candidates)
     plant = problem._plant_rows(rows)
     expected = simulate(plant, problem.controller, params, x0, problem.measured, schedule)
     got = compile_loop(problem).simulate(plant, problem.controller, params, x0,
                                          problem.measured, schedule)
-    assert np.isfinite(expected.failed_at).sum() == 2  # the paper's gains fall in both scenarios
+    # the paper's gains fall in both scenarios
+    assert np.isfinite(expected.failed_at).sum() == 2 * candidates.count(PAPER)
     np.testing.assert_array_equal(got.failed_at, expected.failed_at)
     np.testing.assert_allclose(got.x, expected.x, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(got.u, expected.u, rtol=1e-13, atol=1e-13)

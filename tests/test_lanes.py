@@ -34,10 +34,10 @@ def test_every_lane_is_casadis_evaluation_of_that_point() -> None:
     f = _function()
     source = (f"#include <math.h>\n#include <string.h>\n#define LANES {LANES}\n"
               + lanes_source(f, "f_lanes")
-              + "void run(const double* x, const double* y, double* a, double* b) "
-                "{ f_lanes(x, y, a, b); }\n")
+              + "void run(const int* live, const double* x, const double* y, double* a, "
+                "double* b) { f_lanes(live, x, y, a, b); }\n")
     library = _build(source)
-    library.run.argtypes = [ctypes.c_void_p] * 4
+    library.run.argtypes = [ctypes.c_void_p] * 5
     rng = np.random.default_rng(3)
     x = rng.uniform(-2, 2, (3, LANES))
     y = rng.uniform(-2, 2, (2, LANES))
@@ -46,8 +46,10 @@ def test_every_lane_is_casadis_evaluation_of_that_point() -> None:
     x[2, 3] = 0.0                            # logic_not of zero
     y[1, 4] = x[1, 4]                        # an equality that holds
     dense, sparse = np.full((12, LANES), 7.0), np.full((4, LANES), 7.0)
-    library.run(*(a.ctypes.data_as(ctypes.c_void_p) for a in (x, y, dense, sparse)))
-    for lane in range(LANES):
+    live = np.ones(LANES, dtype=np.intc)
+    live[LANES - 1] = 0  # its library calls are skipped
+    library.run(*(a.ctypes.data_as(ctypes.c_void_p) for a in (live, x, y, dense, sparse)))
+    for lane in range(LANES - 1):
         want_dense, want_sparse = (np.asarray(ca_out.full()).ravel()
                                    for ca_out in f(x[:, lane], y[:, lane]))
         np.testing.assert_allclose(dense[:, lane], want_dense, rtol=1e-15, atol=0,

@@ -81,7 +81,7 @@ void rollout(int rows, int n_samples, int n_threads,
         for (int j = 0; j < NR; ++j) rb[j * LANES + l] = rk[j];
         for (int j = 0; j < ND; ++j) db[j * LANES + l] = dk[j];
       }
-      sample_lanes(z, pb, rb, db, qb, z_next, u);
+      sample_lanes(alive, z, pb, rb, db, qb, z_next, u);
       for (int l = 0; l < LANES; ++l) {
         if (!alive[l]) continue;
         int dead = 0;
@@ -110,7 +110,8 @@ void rollout(int rows, int n_samples, int n_threads,
 }
 """
 
-#: Points per call of the generated sample: 8 doubles fill one AVX-512 register.
+#: Rows per call of the generated sample: 8 doubles fill one AVX-512 register. A batch
+#: of fewer rows runs one row per call, as a wide call computes its empty lanes too.
 LANES = 8
 
 #: No ``-ffp-contract``: fused multiply-adds round differently from NumPy's separate steps.
@@ -148,8 +149,9 @@ class CompiledLoop:
 
     Attributes
     ----------
-    library
-        The loaded shared library with its ``rollout`` entry point.
+    libraries
+        Lanes per call (1 and ``LANES``) to the loaded shared library with its
+        ``rollout`` entry point.
     names
         Controller parameter names, in the order the library reads them.
     plant_fields
@@ -160,7 +162,7 @@ class CompiledLoop:
         OpenMP threads ``simulate`` runs its blocks of rows on.
     """
 
-    library: Any
+    libraries: dict[int, Any]
     names: tuple[str, ...]
     plant_fields: tuple[str, ...]
     n_z: int
@@ -195,7 +197,7 @@ class CompiledLoop:
         us = np.empty((n_rows, n_samples + 1, n_u))
         failed_at = np.empty(n_rows)
         scenario = np.ascontiguousarray(rows, dtype=np.int_)
-        self.library.rollout(
+        self.libraries[LANES if n_rows >= LANES else 1].rollout(
             n_rows, n_samples, self.threads, _ptr(z0), _ptr(p), _ptr(q), _ptr(references),
             _ptr(disturbances), scenario.ctypes.data_as(ctypes.c_void_p), references.shape[1],
             _ptr(low), _ptr(high), ctypes.c_double(controller.dt), _ptr(xs), _ptr(us),
@@ -225,18 +227,21 @@ def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
     loop = closed_loop(problem, symbolic_plant, symbols)
     inputs = loop.sample.sx_in()
     sample = ca.Function("sample", inputs, loop.sample.call(inputs)[:2])  # z_next, u
-    sizes = {"LANES": LANES, "NZ": sample.nnz_in(0), "NX": len(problem.plant.state_names),
+    sizes = {"NZ": sample.nnz_in(0), "NX": len(problem.plant.state_names),
              "NP": sample.nnz_in(1), "NR": sample.nnz_in(2), "ND": sample.nnz_in(3),
              "NQ": sample.nnz_in(4), "NU": sample.size1_out(1)}
-    source = ("#include <math.h>\n#include <string.h>\n"
-              + "".join(f"#define {name} {value}\n" for name, value in sizes.items())
-              + lanes_source(sample, "sample_lanes") + DRIVER)
-    library = _build(source)
-    library.rollout.restype = None
-    library.rollout.argtypes = ([ctypes.c_int] * 3 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
-                                + [ctypes.c_void_p] * 2 + [ctypes.c_double]
-                                + [ctypes.c_void_p] * 3)
-    return CompiledLoop(library, loop.names, fields, loop.sample.size1_in(0),
+    code = lanes_source(sample, "sample_lanes") + DRIVER
+    libraries = {}
+    for lanes in (1, LANES):
+        defines = "".join(f"#define {name} {value}\n"
+                          for name, value in {"LANES": lanes, **sizes}.items())
+        library = _build("#include <math.h>\n#include <string.h>\n" + defines + code)
+        library.rollout.restype = None
+        library.rollout.argtypes = ([ctypes.c_int] * 3 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
+                                    + [ctypes.c_void_p] * 2 + [ctypes.c_double]
+                                    + [ctypes.c_void_p] * 3)
+        libraries[lanes] = library
+    return CompiledLoop(libraries, loop.names, fields, loop.sample.size1_in(0),
                         threads or default_threads())
 
 

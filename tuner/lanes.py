@@ -10,8 +10,10 @@ in the Function's order, so each lane's result is that of a scalar evaluation.
 
 Library calls (``sin``, ``exp``, ...) have no vector form the compiler may use
 without changing their results, so they run in scalar loops between the vector
-loops. Each call is moved up to just after its argument is computed, so that the
-``sin`` and ``cos`` of one angle share a loop and become one ``sincos``.
+loops, and only for the lanes marked live (a lane whose point is not wanted gets
+0 from them, at no cost). Each call is moved up to just after its argument is
+computed, so that the ``sin`` and ``cos`` of one angle share a loop and become
+one ``sincos``.
 """
 
 from __future__ import annotations
@@ -145,7 +147,7 @@ def _loops(statements: list[_Statement]) -> list[_Loop]:
 
 
 def lanes_source(function: Any, name: str) -> str:
-    """C source of ``static void name(in0, ..., out0, ...)``: ``function`` on LANES points.
+    """C source of ``static void name(live, in0, ..., out0, ...)``: ``function`` on LANES points.
 
     Parameters
     ----------
@@ -157,10 +159,12 @@ def lanes_source(function: Any, name: str) -> str:
     Returns
     -------
     str
-        The function's definition; it uses ``LANES`` (define it first) and
-        ``<math.h>``. Input ``i`` is ``const double in<i>[n_i * LANES]``, output
-        ``j`` is ``double out<j>[m_j * LANES]``, lane-minor; structural zeros of
-        an output are written as 0.
+        The function's definition; it uses ``LANES`` (define it first),
+        ``<math.h>`` and ``<string.h>``. ``const int live[LANES]`` marks the
+        lanes whose results are wanted; input ``i`` is ``const double
+        in<i>[n_i * LANES]``, output ``j`` is ``double out<j>[m_j * LANES]``,
+        lane-minor; structural zeros of an output are written as 0. The outputs
+        of a lane that is not live are meaningless.
     """
     for i in range(function.n_in()):
         if not function.sparsity_in(i).is_dense():
@@ -170,7 +174,8 @@ def lanes_source(function: Any, name: str) -> str:
              if not s.output}
     shared = {r for n, loop in enumerate(loops) for s in loop.statements for r in s.reads
               if where[r] != n}
-    parameters = [f"const double* restrict in{i}" for i in range(function.n_in())]
+    parameters = ["const int* restrict live"]
+    parameters += [f"const double* restrict in{i}" for i in range(function.n_in())]
     parameters += [f"double* restrict out{j}" for j in range(function.n_out())]
     lines = [f"static void {name}({', '.join(parameters)}) {{"]
     lines += [f"  double {v}_[LANES];" for v in sorted(shared, key=lambda v: int(v[1:]))]
@@ -181,6 +186,10 @@ def lanes_source(function: Any, name: str) -> str:
     for n, loop in enumerate(loops):
         lines.append("  for (int l = 0; l < LANES; ++l) {" if loop.call else
                      "  #pragma omp simd\n  for (int l = 0; l < LANES; ++l) {")
+        if loop.call:
+            skipped = " ".join(f"{s.target}_[l] = 0.0;" for s in loop.statements
+                               if s.target in shared)
+            lines.append(f"    if (!live[l]) {{ {skipped} continue; }}")
         for r in sorted({r for s in loop.statements for r in s.reads if where[r] != n},
                         key=lambda v: int(v[1:])):
             lines.append(f"    const double {r} = {r}_[l];")
