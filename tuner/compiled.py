@@ -1,4 +1,4 @@
-"""The batched simulation as compiled C: CasADi generates the sample, a small driver loops it.
+"""The batched simulation as compiled C: the sample on SIMD lanes of rows, a small driver loops it.
 
 The closed-loop sample of ``tuner.rollout`` (the same plant and controller
 formulas the NumPy simulation runs) is written as C over ``LANES`` rows at once

@@ -77,6 +77,8 @@ class _Statement:
 
 @dataclass
 class _Loop:
+    """Consecutive statements of one kind: a vector loop, or (``call``) a lane-by-lane one."""
+
     call: bool
     statements: list[_Statement] = field(default_factory=list)
 
