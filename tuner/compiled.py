@@ -1,13 +1,21 @@
-"""The batched simulation as compiled C: CasADi generates the sample, a small driver loops it.
+"""The batched simulation as compiled C: the sample on SIMD lanes of rows, a small driver loops it.
 
 The closed-loop sample of ``tuner.rollout`` (the same plant and controller
-formulas the NumPy simulation runs) is generated as C by CasADi's
-``CodeGenerator``. A driver of a few dozen lines (``DRIVER`` below) runs it over
-every row and sample with OpenMP threads over rows and keeps the NumPy
-simulation's bookkeeping: a row whose state leaves the plant's ``state_limits``
-or stops being finite is frozen at its last good state with its inputs held, and
-its failure time recorded. Rows are independent, so the result does not depend
-on the number of threads.
+formulas the NumPy simulation runs) is written as C over ``LANES`` rows at once
+(``tuner.lanes``: vector loops over SIMD lanes, each lane doing one row's scalar
+operations in the same order). A driver of a few dozen lines (``DRIVER`` below)
+runs it over blocks of rows and over the samples, with OpenMP threads over the
+blocks, and keeps the NumPy simulation's bookkeeping: a row whose state leaves
+the plant's ``state_limits`` or stops being finite is frozen at its last good
+state with its inputs held, and its failure time recorded. Rows are independent,
+so the result does not depend on the number of threads or on a row's block. It
+is compiled without contracting ``a * b + c`` into fused multiply-adds, as NumPy
+computes, so the results are those of the NumPy backend bit for bit wherever
+NumPy's ``sin`` and ``cos`` are the C library's.
+
+The number of threads is ``OMP_NUM_THREADS`` if set, else one per core this
+process may run on; the ``processes`` and ``dask`` LocalCluster executors set it
+in their workers so that workers times threads stays within the cores.
 
 The plant's numeric parameters are inputs of the generated code, so one compiled
 library serves every scenario override and every sampled plant variant. The
@@ -34,79 +42,99 @@ import numpy as np
 
 from plants.contract import has_outputs
 from tuner.errors import SpecError
+from tuner.lanes import lanes_source
 from tuner.simulate import Schedule, Trace, simulate
 
-__all__ = ["CompiledLoop", "check_backend", "compiler_available", "compile_loop", "obstacle",
-           "simulator"]
+__all__ = ["CompiledLoop", "available_cores", "check_backend", "compiler_available",
+           "compile_loop", "default_threads", "obstacle", "simulator"]
 
-#: Loops the generated ``sample`` over rows (OpenMP) and samples, with failure freezing.
+#: Runs the generated ``sample_lanes`` over blocks of LANES rows (OpenMP threads over
+#: blocks) and over the samples, with failure freezing. Sizes are ``#define``d first.
 DRIVER = r"""
-#include <math.h>
-#include <stdlib.h>
-#include <string.h>
-
-int rollout(int rows, int n_samples, int n_threads,
-            int nz, int nx, int np_, int nq, int nr, int nd, int nu,
-            const double* z0, const double* p, const double* q,
-            const double* r, const double* d, const long* scenario, int n_scenarios,
-            const double* low, const double* high, double dt,
-            double* xs, double* us, double* failed_at) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  sample_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  int error = 0;
-  #pragma omp parallel for num_threads(n_threads) schedule(static)
-  for (int row = 0; row < rows; ++row) {
-    casadi_int* iw = malloc(sizeof(casadi_int) * (sz_iw + 1));
-    double* w = malloc(sizeof(double) * (sz_w + 1));
-    double* z = malloc(sizeof(double) * 2 * nz);
-    double* u = malloc(sizeof(double) * nu);
-    double* z_next = z + nz;
-    const double* arg[5];
-    double* res[2];
-    memcpy(z, z0 + (size_t)row * nz, sizeof(double) * nz);
-    long s = scenario[row];
-    double* x_out = xs + (size_t)row * (n_samples + 1) * nx;
-    double* u_out = us + (size_t)row * (n_samples + 1) * nu;
-    failed_at[row] = INFINITY;
-    for (int k = 0; k <= n_samples; ++k) {
-      arg[0] = z;
-      arg[1] = p + (size_t)row * np_;
-      arg[2] = r + ((size_t)k * n_scenarios + s) * nr;
-      arg[3] = d + ((size_t)(k < n_samples ? k : 0) * n_scenarios + s) * nd;
-      arg[4] = q + (size_t)row * nq;
-      res[0] = z_next;
-      res[1] = u;
-      if (sample(arg, res, iw, w, 0)) { error = 1; }
-      memcpy(x_out + (size_t)k * nx, z, sizeof(double) * nx);
-      memcpy(u_out + (size_t)k * nu, u, sizeof(double) * nu);
-      if (k == n_samples) break;
-      int dead = 0;
-      for (int i = 0; i < nx; ++i) {
-        double v = z_next[i];
-        if (!isfinite(v) || v <= low[i] || v >= high[i]) dead = 1;
-      }
-      if (dead) {
-        failed_at[row] = (k + 1) * dt;
-        for (int j = k + 1; j <= n_samples; ++j) {
-          memcpy(x_out + (size_t)j * nx, z, sizeof(double) * nx);
-          memcpy(u_out + (size_t)j * nu, u, sizeof(double) * nu);
-        }
-        break;
-      }
-      memcpy(z, z_next, sizeof(double) * nz);
+void rollout(int rows, int n_samples, int n_threads,
+             const double* z0, const double* p, const double* q,
+             const double* r, const double* d, const long* scenario, int n_scenarios,
+             const double* low, const double* high, double dt,
+             double* xs, double* us, double* failed_at) {
+  int blocks = (rows + LANES - 1) / LANES;
+  #pragma omp parallel for num_threads(n_threads) schedule(dynamic, 1)
+  for (int b = 0; b < blocks; ++b) {
+    double z[NZ * LANES], z_next[NZ * LANES], u[NU * LANES];
+    double pb[NP * LANES], qb[NQ * LANES], rb[NR * LANES], db[ND * LANES];
+    long row[LANES];
+    int alive[LANES], n_alive = 0;
+    for (int l = 0; l < LANES; ++l) {
+      long i = (long)b * LANES + l;
+      alive[l] = i < rows;  /* lanes past the last row repeat it and record nothing */
+      n_alive += alive[l];
+      row[l] = alive[l] ? i : rows - 1;
+      for (int j = 0; j < NZ; ++j) z[j * LANES + l] = z0[row[l] * NZ + j];
+      for (int j = 0; j < NP; ++j) pb[j * LANES + l] = p[row[l] * NP + j];
+      for (int j = 0; j < NQ; ++j) qb[j * LANES + l] = q[row[l] * NQ + j];
+      if (alive[l]) failed_at[i] = INFINITY;
     }
-    free(iw); free(w); free(z); free(u);
+    for (int k = 0; k <= n_samples && n_alive; ++k) {
+      for (int l = 0; l < LANES; ++l) {
+        long s = scenario[row[l]];
+        const double* rk = r + ((size_t)k * n_scenarios + s) * NR;
+        const double* dk = d + ((size_t)(k < n_samples ? k : 0) * n_scenarios + s) * ND;
+        for (int j = 0; j < NR; ++j) rb[j * LANES + l] = rk[j];
+        for (int j = 0; j < ND; ++j) db[j * LANES + l] = dk[j];
+      }
+      sample_lanes(alive, z, pb, rb, db, qb, z_next, u);
+      for (int l = 0; l < LANES; ++l) {
+        if (!alive[l]) continue;
+        int dead = 0;
+        for (int j = 0; j < NX && k < n_samples; ++j) {
+          double v = z_next[j * LANES + l];
+          if (!isfinite(v) || v <= low[j] || v >= high[j]) dead = 1;
+        }
+        /* a failed row holds its last good state and inputs to the end */
+        int last = dead ? n_samples : k;
+        double* x_out = xs + (size_t)row[l] * (n_samples + 1) * NX;
+        double* u_out = us + (size_t)row[l] * (n_samples + 1) * NU;
+        for (int m = k; m <= last; ++m) {
+          for (int j = 0; j < NX; ++j) x_out[(size_t)m * NX + j] = z[j * LANES + l];
+          for (int j = 0; j < NU; ++j) u_out[(size_t)m * NU + j] = u[j * LANES + l];
+        }
+        if (dead) {
+          failed_at[row[l]] = (k + 1) * dt;
+          alive[l] = 0;
+          --n_alive;
+        } else {
+          for (int j = 0; j < NZ; ++j) z[j * LANES + l] = z_next[j * LANES + l];
+        }
+      }
+    }
   }
-  return error;
 }
 """
 
-FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared", "-fopenmp")
+#: Rows per call of the generated sample: 8 doubles fill one AVX-512 register. A batch
+#: of fewer rows runs one row per call, as a wide call computes its empty lanes too.
+LANES = 8
+
+#: No ``-ffp-contract``: fused multiply-adds round differently from NumPy's separate steps.
+FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared",
+         "-fopenmp")
 
 
 def compiler_available() -> bool:
     """True when a C compiler (``$CC``, else ``cc``) is on the PATH."""
     return shutil.which(os.environ.get("CC", "cc")) is not None
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def default_threads() -> int:
+    """Threads of a compiled loop: ``OMP_NUM_THREADS`` if set, else ``available_cores()``."""
+    value = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+    return int(value) if value.isdigit() and int(value) > 0 else available_cores()
 
 
 def _numeric_fields(plant: Any) -> tuple[str, ...]:
@@ -121,17 +149,20 @@ class CompiledLoop:
 
     Attributes
     ----------
-    library
-        The loaded shared library with its ``rollout`` entry point.
+    libraries
+        Lanes per call (1 and ``LANES``) to the loaded shared library with its
+        ``rollout`` entry point.
     names
         Controller parameter names, in the order the library reads them.
     plant_fields
         Plant parameters the library reads per row, in order.
     n_z
         Closed-loop state size (plant state then controller state).
+    threads
+        OpenMP threads ``simulate`` runs its blocks of rows on.
     """
 
-    library: Any
+    libraries: dict[int, Any]
     names: tuple[str, ...]
     plant_fields: tuple[str, ...]
     n_z: int
@@ -166,15 +197,11 @@ class CompiledLoop:
         us = np.empty((n_rows, n_samples + 1, n_u))
         failed_at = np.empty(n_rows)
         scenario = np.ascontiguousarray(rows, dtype=np.int_)
-        n_d = disturbances.shape[2] * disturbances.shape[3]
-        status = self.library.rollout(
-            n_rows, n_samples, self.threads, self.n_z, n_x, len(self.names), q.shape[1],
-            references.shape[2], n_d, n_u, _ptr(z0), _ptr(p), _ptr(q), _ptr(references),
+        self.libraries[LANES if n_rows >= LANES else 1].rollout(
+            n_rows, n_samples, self.threads, _ptr(z0), _ptr(p), _ptr(q), _ptr(references),
             _ptr(disturbances), scenario.ctypes.data_as(ctypes.c_void_p), references.shape[1],
             _ptr(low), _ptr(high), ctypes.c_double(controller.dt), _ptr(xs), _ptr(us),
             _ptr(failed_at))
-        if status:
-            raise RuntimeError("the compiled closed loop reported an evaluation error")
         rs = schedule.references.transpose(1, 0, 2)[rows]
         return Trace(schedule.t, xs, us, rs, failed_at)
 
@@ -185,7 +212,10 @@ def _ptr(a: np.ndarray) -> ctypes.c_void_p:
 
 
 def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
-    """Generate, compile (or take from the cache) and load the closed loop of ``problem``."""
+    """Generate, compile (or take from the cache) and load the closed loop of ``problem``.
+
+    ``threads`` defaults to ``default_threads()``.
+    """
     import casadi as ca
 
     from tuner.rollout import closed_loop
@@ -197,16 +227,22 @@ def compile_loop(problem: Any, threads: int | None = None) -> CompiledLoop:
     loop = closed_loop(problem, symbolic_plant, symbols)
     inputs = loop.sample.sx_in()
     sample = ca.Function("sample", inputs, loop.sample.call(inputs)[:2])  # z_next, u
-    generator = ca.CodeGenerator("sample.c", {"with_header": False, "casadi_int": "long long int"})
-    generator.add(sample)
-    source = generator.dump() + DRIVER
-    library = _build(source)
-    library.rollout.restype = ctypes.c_int
-    library.rollout.argtypes = ([ctypes.c_int] * 10 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
-                                + [ctypes.c_void_p] * 2 + [ctypes.c_double]
-                                + [ctypes.c_void_p] * 3)
-    return CompiledLoop(library, loop.names, fields, loop.sample.size1_in(0),
-                        threads or os.cpu_count() or 1)
+    sizes = {"NZ": sample.nnz_in(0), "NX": len(problem.plant.state_names),
+             "NP": sample.nnz_in(1), "NR": sample.nnz_in(2), "ND": sample.nnz_in(3),
+             "NQ": sample.nnz_in(4), "NU": sample.size1_out(1)}
+    code = lanes_source(sample, "sample_lanes") + DRIVER
+    libraries = {}
+    for lanes in (1, LANES):
+        defines = "".join(f"#define {name} {value}\n"
+                          for name, value in {"LANES": lanes, **sizes}.items())
+        library = _build("#include <math.h>\n#include <string.h>\n" + defines + code)
+        library.rollout.restype = None
+        library.rollout.argtypes = ([ctypes.c_int] * 3 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
+                                    + [ctypes.c_void_p] * 2 + [ctypes.c_double]
+                                    + [ctypes.c_void_p] * 3)
+        libraries[lanes] = library
+    return CompiledLoop(libraries, loop.names, fields, loop.sample.size1_in(0),
+                        threads or default_threads())
 
 
 @lru_cache(maxsize=None)
