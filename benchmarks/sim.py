@@ -282,7 +282,8 @@ def main(argv: list[str] | None = None) -> int:
             label = f"tuner compiled ({default_threads()} threads)"
         for k in BATCHES:
             values = batch_values(candidate, k)
-            repeats = 3 if k < TARGET_K else 2
+            # a compiled K = 1024 call takes about 1 s: 5 of them damp the load's noise
+            repeats = 3 if k < TARGET_K else (5 if backend == "compiled" else 2)
             seconds, cpu, trace = timed(lambda: candidate.simulate(values), repeats)
             failed = int(np.isfinite(trace.failed_at).sum())
             note = (f"best of {repeats}; CPU {cpu / k * 1e3:.3f} ms/candidate"
