@@ -30,6 +30,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from plants.contract import outside_limits
 from tuner.ops import Ops
 
 __all__ = ["BalancingRobot", "BalancingRobotPrinted"]
@@ -172,11 +173,7 @@ class BalancingRobot:
 
     def failed(self, x: np.ndarray) -> np.ndarray:
         """True for each row ``(K,)`` that has fallen (``|theta| >= pi/2``) or is not finite."""
-        out = ~np.all(np.isfinite(x), axis=-1)
-        for name, (low, high) in self.state_limits.items():
-            value = x[..., self.state_names.index(name)]
-            out |= (value <= low) | (value >= high)
-        return out
+        return outside_limits(self, x)
 
 
 @dataclass(frozen=True)

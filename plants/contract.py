@@ -62,6 +62,16 @@ def outputs(plant: Any, x: Any, u: Any, ops: Ops) -> Any:
     return plant.outputs(x, u, ops) if has_outputs(plant) else x
 
 
+def outside_limits(plant: Any, x: np.ndarray) -> np.ndarray:
+    """``(K,)`` True where a row of ``x`` ``(K, n)`` is not finite or has left one of
+    ``plant.state_limits`` (open intervals; a bound may be a ``(K,)`` array)."""
+    out = ~np.all(np.isfinite(x), axis=-1)
+    for name, (low, high) in plant.state_limits.items():
+        value = x[..., plant.state_names.index(name)]
+        out |= (value <= low) | (value >= high)
+    return out
+
+
 def initial_output(plant: Any, x0: dict[str, float], name: str) -> float:
     """Output ``name`` at the initial state ``x0`` (by state name, 0 elsewhere), zero input."""
     x = np.array([[x0.get(state, 0.0) for state in plant.state_names]])

@@ -42,6 +42,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from plants.contract import outside_limits
 from tuner.ops import Ops
 
 __all__ = ["DoublePendulumPayload", "equations_of_motion", "acceleration"]
@@ -135,9 +136,6 @@ class DoublePendulumPayload:
     input_units: ClassVar[tuple[str, ...]] = ("N m", "N m", "N m", "N")
     disturbance_names: ClassVar[tuple[str, ...]] = ("fd1", "fd2", "fdL", "fdR")
     disturbance_units: ClassVar[tuple[str, ...]] = ("N", "N", "N", "N")
-    #: The vehicle has failed once a state leaves these open intervals.
-    state_limits: ClassVar[dict[str, tuple[float, float]]] = {
-        "theta1": (-math.pi / 2, math.pi / 2), "theta2": (-math.pi / 2, math.pi / 2)}
     #: What every report that uses this plant should say about its parameters.
     report_note: ClassVar[str] = (
         "The plant's parameters are the wheelchair-scale set *proposed* in "
@@ -187,14 +185,17 @@ class DoublePendulumPayload:
         (accelerations,) = ops.call(acceleration(), self._arguments(components, u, d, ops))
         return ops.pack(components[5:] + ops.unpack(accelerations))
 
+    @property
+    def state_limits(self) -> dict[str, tuple[Any, Any]]:
+        """The open intervals outside which the vehicle has failed: a link at or past
+        horizontal (``|theta| >= pi/2``, rad) or the payload on an end stop (stroke 0 or
+        ``Q_max``, m)."""
+        return {"theta1": (-math.pi / 2, math.pi / 2), "theta2": (-math.pi / 2, math.pi / 2),
+                "Q": (0.0, self.Q_max)}
+
     def failed(self, x: np.ndarray) -> np.ndarray:
         """True for each row ``(K,)`` that has fallen, hit an end stop or is not finite."""
-        out = ~np.all(np.isfinite(x), axis=-1)
-        for name, (low, high) in self.state_limits.items():
-            value = x[..., self.state_names.index(name)]
-            out |= (value <= low) | (value >= high)
-        stroke = x[..., self.state_names.index("Q")]
-        return out | (stroke <= 0.0) | (stroke >= self.Q_max)
+        return outside_limits(self, x)
 
 
 # --- the Lagrangian ---------------------------------------------------------------------

@@ -17,6 +17,8 @@ from tuner.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
+DPP_CONFIG = ROOT / "configs" / "double_pendulum_pdpid.yaml"
+DPP_GAINS = ROOT / "configs" / "gains" / "double_pendulum_pdpid_tuned.yaml"
 NAMES = ("position.kp", "position.ki", "position.kd", "tilt.kp", "tilt.ki", "tilt.kd",
          "mix.VL.position", "mix.VL.tilt", "mix.VR.position", "mix.VR.tilt")
 PAPER = spec_module.read_gains_file(ROOT / "configs" / "gains" / "nasir2013_paper.yaml", NAMES)
@@ -65,6 +67,24 @@ def test_plant_parameters_vary_per_row_and_threads_do_not_change_results() -> No
     np.testing.assert_array_equal(one.x, two.x)
     np.testing.assert_allclose(one.x, expected.x, rtol=1e-13, atol=1e-13)
     assert len({round(float(v), 6) for v in one.x[:4, -1, 0]}) == 4  # the masses matter
+
+
+def test_an_end_stop_given_per_row_fails_the_row_on_both_backends() -> None:
+    # the payload's end stop Q_max is a state limit that is also a parameter: with it at
+    # 0.3 m the lift (0.2 -> 0.35 m) hits it, at the nominal 0.4 m it does not
+    problem = build(spec_module.load(DPP_CONFIG))
+    gains = spec_module.read_gains_file(DPP_GAINS, tuple(problem.values))
+    params, x0, schedule, rows = _batch(problem, [gains, gains])
+    q_max = np.tile([0.4, 0.3], problem.n_scenarios)
+    plant = dataclasses.replace(problem._plant_rows(rows), Q_max=q_max)
+    expected = simulate(plant, problem.controller, params, x0, problem.measured, schedule)
+    got = compile_loop(problem).simulate(plant, problem.controller, params, x0,
+                                         problem.measured, schedule)
+    lift = [sc.name for sc in problem.spec.scenarios].index("lift")
+    fell = np.isfinite(expected.failed_at)
+    assert fell[2 * lift + 1] and not fell[2 * lift] and not fell[0::2].any()
+    np.testing.assert_array_equal(got.failed_at, expected.failed_at)
+    np.testing.assert_allclose(got.x, expected.x, rtol=1e-12, atol=1e-12)
 
 
 def _spec_with(tmp_path: Path, config: Path, backend: str) -> Path:

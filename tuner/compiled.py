@@ -87,7 +87,7 @@ void rollout(int rows, int n_samples, int n_threads,
         int dead = 0;
         for (int j = 0; j < NX && k < n_samples; ++j) {
           double v = z_next[j * LANES + l];
-          if (!isfinite(v) || v <= low[j] || v >= high[j]) dead = 1;
+          if (!isfinite(v) || v <= low[row[l] * NX + j] || v >= high[row[l] * NX + j]) dead = 1;
         }
         /* a failed row holds its last good state and inputs to the end */
         int last = dead ? n_samples : k;
@@ -187,11 +187,11 @@ class CompiledLoop:
         references = np.ascontiguousarray(schedule.references)             # (N+1, S, L)
         # (N, substeps, S, nd) -> (N, S, substeps, nd): one sample's (nd, substeps) column-major
         disturbances = np.ascontiguousarray(schedule.disturbances.transpose(0, 2, 1, 3))
-        low = np.full(n_x, -np.inf)
-        high = np.full(n_x, np.inf)
+        low = np.full((n_rows, n_x), -np.inf)   # per row: a limit may be a (K,) parameter
+        high = np.full((n_rows, n_x), np.inf)
         for name, (a, b) in plant.state_limits.items():
             i = plant.state_names.index(name)
-            low[i], high[i] = a, b
+            low[:, i], high[:, i] = a, b
         n_u = len(plant.input_names)
         xs = np.empty((n_rows, n_samples + 1, n_x))
         us = np.empty((n_rows, n_samples + 1, n_u))
