@@ -40,6 +40,8 @@ FLC = ROOT / "configs" / "balancing_robot_flc_smooth.yaml"
 DPP_PID = ROOT / "configs" / "double_pendulum_pdpid.yaml"
 DPP_FLC = ROOT / "configs" / "double_pendulum_flc.yaml"
 DPP_TUNED = ROOT / "configs" / "gains" / "double_pendulum_pdpid_tuned.yaml"
+LINEAR = ROOT / "configs" / "linear_third_order_pid.yaml"
+LINEAR_TUNED = ROOT / "configs" / "gains" / "linear_third_order_pid_tuned.yaml"
 
 #: Steps (unit-cube units) of the finite-difference sweep, a factor sqrt(10) apart. The
 #: stiffest entries of the double pendulum's Jacobian are truncation-bound (a central
@@ -218,6 +220,22 @@ def test_smooth_surrogates_honour_the_target() -> None:
                    if c.metric == "settling_time"}
         assert settles["theta1"] == settles["deltaL"] == (target == "final")
     assert itae["reference"] > 5 * itae["final"]  # the lean is most of the error upright
+
+
+def test_smooth_surrogates_read_a_plants_own_outputs() -> None:
+    import casadi as ca
+
+    from tuner import spec as spec_module
+    from tuner.problem import build
+
+    # the transfer-function plant measures y = C x, which is no state: the surrogates must
+    # read it, as the exact metrics do (they read the state at y's index before)
+    problem = build(spec_module.load(LINEAR))
+    z = tuned_point(problem, LINEAR_TUNED)
+    smooth = smooth_problem(problem, Smoothing())
+    cost = float(ca.Function("f", [smooth.z], [smooth.cost])(z))
+    exact = problem.assess(problem.simulate(problem.candidate_values(z[None])), tightened=True)
+    assert cost == pytest.approx(exact.cost[0], rel=5e-3)   # reading the state: 114 for 5.28
 
 
 def test_ipopt_tunes_through_the_cli(tmp_path: Path) -> None:

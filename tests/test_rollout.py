@@ -28,10 +28,14 @@ def test_casadi_rollout_matches_numpy_simulation(config: str) -> None:
         loop = closed_loop(problem, problem.scenario_plant(index))
         run = loop.scenario(problem, index)
         p = np.array([gains[name] for name in loop.names])
-        z, u, v = (np.array(w) for w in run(p))
+        z, u, v, y = (np.array(w) for w in run(p))
         end = z.shape[1]
         np.testing.assert_allclose(z[:loop.n_states].T, trace.x[row, :end], rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(u.T, trace.u[row, :end], rtol=1e-9, atol=1e-9)
+        # the outputs the loops and metrics read: the plant's own (the transfer-function
+        # plant's y is C x, not a state), else its states
+        outputs = trace.x[row, :end] if trace.y is None else trace.y[row, :end]
+        np.testing.assert_allclose(y.T, outputs, rtol=1e-9, atol=1e-9)
         low, high = np.array([problem.spec.plant.input_limits[a]
                               for a in problem.plant.input_names]).T[:, :, None]
         np.testing.assert_allclose(np.clip(v, low, high), u, rtol=1e-12, atol=1e-12)
@@ -49,7 +53,7 @@ def test_rollout_gradient_matches_finite_differences() -> None:
     loop = closed_loop(problem, problem.scenario_plant(0))
     run = loop.scenario(problem, 0)
     p = ca.MX.sym("p", len(loop.names))
-    z, _, _ = run(p)
+    z, _, _, _ = run(p)
     theta = problem.plant.state_names.index("theta")
     cost = ca.sumsqr(z[theta, :]) * problem.controller.dt
     f = ca.Function("f", [p], [cost, ca.gradient(cost, p)])

@@ -40,11 +40,12 @@ class ClosedLoop:
     Attributes
     ----------
     sample
-        ``casadi.Function`` ``(z, p, r, d) -> (z_next, u, v)``: ``z`` (n + s [+ m]),
+        ``casadi.Function`` ``(z, p, r, d) -> (z_next, u, v, y)``: ``z`` (n + s [+ m]),
         ``p`` (P,) the values of ``names``, ``r`` (L,) the loops' references, ``d``
         (nd, substeps) the disturbances held over each RK4 substep; ``u`` (m,) the
         plant inputs applied over the sample, ``v`` (m,) the same before the
-        actuator limits.
+        actuator limits, ``y`` the plant's outputs at ``z`` (its states if it has
+        none).
     initial
         ``casadi.Function`` ``(x0, p, r0) -> z0``: the closed-loop state at t = 0.
     names
@@ -59,11 +60,12 @@ class ClosedLoop:
     n_states: int
 
     def scenario(self, problem: Problem, index: int) -> Any:
-        """``casadi.Function`` ``(p) -> (Z, U, V)`` over scenario ``index``'s whole horizon.
+        """``casadi.Function`` ``(p) -> (Z, U, V, Y)`` over scenario ``index``'s whole horizon.
 
         ``Z`` is ``(n + s, N + 1)`` (column k at ``t_k``, the first one ``z0``);
         ``U`` and ``V`` are ``(m, N + 1)``, the inputs and the unclipped commands
-        at every sample, the last one included (as in ``tuner.simulate.Trace``).
+        at every sample, the last one included (as in ``tuner.simulate.Trace``);
+        ``Y`` the plant's outputs at every sample.
         The scenario's own parameter overrides must already be in the plant (build
         the ClosedLoop from ``problem.scenario_plant``).
         """
@@ -79,14 +81,15 @@ class ClosedLoop:
         # mapaccum feeds its first output back; the other inputs get one column per sample
         run = self.sample.mapaccum("run", n_samples)
         d_columns = disturbances.transpose(2, 0, 1).reshape(disturbances.shape[2], -1)
-        z, u, v = run(z0, ca.repmat(p, 1, n_samples), references[:n_samples].T,
-                      ca.DM(d_columns))
+        z, u, v, y = run(z0, ca.repmat(p, 1, n_samples), references[:n_samples].T,
+                         ca.DM(d_columns))
         # the inputs at the last sample do not depend on the disturbances
-        _, u_end, v_end = self.sample(z[:, -1], p, references[n_samples],
-                                      np.zeros(disturbances.shape[2:0:-1]))
+        _, u_end, v_end, y_end = self.sample(z[:, -1], p, references[n_samples],
+                                             np.zeros(disturbances.shape[2:0:-1]))
         return ca.Function(f"scenario_{index}", [p],
-                           [ca.horzcat(z0, z), ca.horzcat(u, u_end), ca.horzcat(v, v_end)],
-                           ["p"], ["Z", "U", "V"])
+                           [ca.horzcat(z0, z), ca.horzcat(u, u_end), ca.horzcat(v, v_end),
+                            ca.horzcat(y, y_end)],
+                           ["p"], ["Z", "U", "V", "Y"])
 
 
 def closed_loop(problem: Problem, plant: Any | None = None,
@@ -133,6 +136,6 @@ def closed_loop(problem: Problem, plant: Any | None = None,
         x_next = rk4_step(lambda q, j=j: plant.dynamics(q, u, d[:, j], ops), x_next, h)
     z = ca.vertcat(x, s, held)
     z_next = ca.vertcat(x_next, s_next, u if held.numel() else ca.SX(0, 1))
-    sample = ca.Function("sample", [z, p, r, d, *free], [z_next, u, v],
-                         ["z", "p", "r", "d", *free_names], ["z_next", "u", "v"])
+    sample = ca.Function("sample", [z, p, r, d, *free], [z_next, u, v, measured],
+                         ["z", "p", "r", "d", *free_names], ["z_next", "u", "v", "y"])
     return ClosedLoop(sample, initial, names, n)

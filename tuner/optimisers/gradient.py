@@ -173,10 +173,10 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
 
 
 def _signal(problem: Problem, ch: Any, index: int,
-            trace: tuple[Any, Any, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-    """A channel's window of scenario ``index``'s rollout ``(Z, U, V)``: times from the
-    window's start (s) and the keyword arguments of ``objectives.smooth``."""
-    Z, U, V = trace
+            trace: tuple[Any, Any, Any, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+    """A channel's window of scenario ``index``'s rollout ``(Z, U, V, Y)``: times from
+    the window's start (s) and the keyword arguments of ``objectives.smooth``."""
+    Z, U, V, Y = trace
     window = ch.window
     t = problem.schedule.t
     tau = t[window] - t[window.start]
@@ -185,7 +185,7 @@ def _signal(problem: Problem, ch: Any, index: int,
                      "limits": ch.limits, "dt_hold": problem.controller.dt}
     r = np.zeros(tau.size) if ch.reference is None else \
         problem.schedule.references[window, index, ch.reference]
-    return tau, {"y": Z[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale,
+    return tau, {"y": Y[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale,
                  "target": ch.target}
 
 
