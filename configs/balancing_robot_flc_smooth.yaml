@@ -33,6 +33,8 @@ controller:
       gde: {bounds: [0.05, 10], log: true, initial: 0.469}
       gu: {bounds: [-100, 100], initial: -90}
       gi: {bounds: [-5, 5], initial: 0.53}
+      # as in configs/balancing_robot_pid.yaml: the position loop asks for a bounded lean
+      output_limits: [-3, 3]
     - name: tilt
       type: flc
       mode: pd+i

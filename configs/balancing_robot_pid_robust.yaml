@@ -24,6 +24,8 @@ controller:
       ki: {bounds: [-5, 5]}
       kd: {bounds: [-50, 10]}
       derivative_filter: 0.02
+      # as in configs/balancing_robot_pid.yaml: the position loop asks for a bounded lean
+      output_limits: [-3, 3]
     - name: tilt
       measure: theta
       kp: {bounds: [-500, -50]}
