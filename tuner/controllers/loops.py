@@ -156,7 +156,7 @@ class LoopController:
             inputs = [self.loops[j].scaled_inputs(params, states[j], ys[j], rs[j]) for j in bank]
             f = self.loops[bank[0]].system.evaluate(
                 np.concatenate([x1 for x1, _ in inputs]),
-                np.concatenate([x2 for _, x2 in inputs]), params[f"#bank{b}"])
+                np.concatenate([x2 for _, x2 in inputs]), params[f"#bank{b}"], ops)
             fuzzy.update(zip(bank, np.split(f, len(bank))))
         outputs, raws, partials = [], [], []
         for j, (loop, yj, rj) in enumerate(zip(self.loops, ys, rs)):
