@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
+import operator
 from pathlib import Path
 
 import numpy as np
@@ -12,11 +15,14 @@ import yaml
 from tuner import spec as spec_module
 from tuner.cli import main
 from tuner.compiled import compile_loop, compiler_available
+from tuner.controllers import fuzzy
+from tuner.ops import NUMPY
 from tuner.problem import build
 from tuner.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
+SMOOTH_FLC = ROOT / "configs" / "balancing_robot_flc_smooth.yaml"
 NAMES = ("position.kp", "position.ki", "position.kd", "tilt.kp", "tilt.ki", "tilt.kd",
          "mix.VL.position", "mix.VL.tilt", "mix.VR.position", "mix.VR.tilt")
 PAPER = spec_module.read_gains_file(ROOT / "configs" / "gains" / "nasir2013_paper.yaml", NAMES)
@@ -52,6 +58,51 @@ def test_compiled_matches_numpy_including_rows_that_fall(candidates: list) -> No
     np.testing.assert_allclose(got.x, expected.x, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(got.u, expected.u, rtol=1e-13, atol=1e-13)
     np.testing.assert_array_equal(got.r, expected.r)
+
+
+def _c_library_exp(x: np.ndarray) -> np.ndarray:
+    """The C library's ``exp`` elementwise, as the generated C calls it."""
+    return np.frompyfunc(math.exp, 1, 1)(x).astype(float)
+
+
+def _left_to_right_total(a: np.ndarray) -> np.ndarray:
+    """``(R, n)`` summed over its items one after the other, as CasADi's ``mtimes`` does."""
+    return functools.reduce(operator.add, [a[:, i:i + 1] for i in range(a.shape[1])])
+
+
+def test_compiled_matches_numpy_on_smooth_fuzzy_loops_rounded_alike(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every formula of the Gaussian Sugeno loops is the same on both backends.
+
+    Only two roundings differ by themselves: NumPy's own ``exp`` (AVX-512: one ulp
+    from the C library's on about 5 % of arguments) and its BLAS sums over the 25
+    rules (another order than CasADi's left-to-right ``mtimes``). With the NumPy run
+    rounded as the C code rounds, all 18 rows agree, the one that falls and the
+    chattering ones (at the 20 V limits most of the time) included, which otherwise
+    amplify those 1e-16 differences to several tenths within the 10 s.
+    """
+    problem = build(spec_module.load(SMOOTH_FLC))
+    z = problem.space.start() + 0.1 * np.random.default_rng(0).standard_normal(
+        (9, problem.space.dim))
+    values = problem.candidate_values(np.clip(z, 0.0, 1.0))
+    candidates = [{n: float(v[k]) for n, v in values.items()} for k in range(9)]
+    params, x0, schedule, rows = _batch(problem, candidates)
+    plant = problem._plant_rows(rows)
+    got = compile_loop(problem).simulate(plant, problem.controller, params, x0,
+                                         problem.measured, schedule)
+    rounded_alike = dataclasses.replace(NUMPY, exp=_c_library_exp)
+    monkeypatch.setattr(fuzzy, "_total", _left_to_right_total)
+    expected = simulate(plant, problem.controller, params, x0, problem.measured, schedule,
+                        rounded_alike)
+    assert np.isfinite(expected.failed_at).sum() == 1
+    np.testing.assert_array_equal(got.failed_at, expected.failed_at)
+    np.testing.assert_allclose(got.x, expected.x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got.u, expected.u, rtol=1e-12, atol=1e-12)
+    # the batch holds rows that amplify round-off: one ulp of a gain moves them visibly
+    nudged = dict(params, **{"tilt.ge": np.nextafter(params["tilt.ge"], np.inf)})
+    moved = simulate(plant, problem.controller, nudged, x0, problem.measured, schedule,
+                     rounded_alike)
+    assert np.abs(moved.x - expected.x).max() > 1e-3
 
 
 def test_plant_parameters_vary_per_row_and_threads_do_not_change_results() -> None:

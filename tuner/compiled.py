@@ -11,7 +11,12 @@ state with its inputs held, and its failure time recorded. Rows are independent,
 so the result does not depend on the number of threads or on a row's block. It
 is compiled without contracting ``a * b + c`` into fused multiply-adds, as NumPy
 computes, so the results are those of the NumPy backend bit for bit wherever
-NumPy's ``sin`` and ``cos`` are the C library's.
+NumPy rounds as the C code does: its ``sin`` and ``cos`` are the C library's, but
+its AVX-512 ``exp`` (Gaussian fuzzy sets) is one ulp off on some arguments and its
+BLAS sums (over fuzzy rules) add in another order. From those 1e-16 differences a
+settling row's states differ by 1e-13 at most, while a row that chatters at the
+input limits amplifies them to tenths within seconds, as any one-ulp change of a
+gain does.
 
 The number of threads is ``OMP_NUM_THREADS`` if set, else one per core this
 process may run on; the ``processes`` and ``dask`` LocalCluster executors set it
