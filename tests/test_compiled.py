@@ -83,7 +83,11 @@ def test_compiled_matches_numpy_on_smooth_fuzzy_loops_rounded_alike(
     chattering ones (at the 20 V limits most of the time) included, which otherwise
     amplify those 1e-16 differences to several tenths within the 10 s.
     """
-    problem = build(spec_module.load(SMOOTH_FLC))
+    # without the position clamp the batch holds a row that falls and rows that chatter
+    clamp = "      output_limits: [-3, 3]\n"
+    assert clamp in SMOOTH_FLC.read_text()
+    problem = build(spec_module.load_text(SMOOTH_FLC.read_text().replace(clamp, ""),
+                                          SMOOTH_FLC))
     z = problem.space.start() + 0.1 * np.random.default_rng(0).standard_normal(
         (9, problem.space.dim))
     values = problem.candidate_values(np.clip(z, 0.0, 1.0))
