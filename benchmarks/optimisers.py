@@ -1,8 +1,8 @@
 """Compare the optimisers on every shipped config: simulations, wall time, final loss.
 
 For each ``configs/*.yaml`` it tunes with CMA-ES at the spec's budget, and with
-``hybrid`` and ``ipopt`` at half of it (each with the spec's options when the spec
-names that optimiser; hybrid otherwise with ``HYBRID``), each through ``tuner.tune.tune`` (the
+``hybrid`` and ``ipopt`` at half of it (each with the spec's options that it takes, as
+``tuner tune --optimiser`` passes them; hybrid over the defaults ``HYBRID``), each through ``tuner.tune.tune`` (the
 same path as ``tuner tune``, records in a temporary folder), and prints one
 Markdown table. A config whose controller cannot run on the CasADi backend is
 skipped, with the reason. ``--jit`` also times one
@@ -28,6 +28,7 @@ from tuner.errors import SpecError
 from objectives.smooth import Smoothing
 from tuner.optimisers.gradient import Polisher
 from tuner.problem import build
+from tuner.spec import option_names
 from tuner.tune import tune
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,6 +40,13 @@ def run(problem, method: str, budget: int, options: dict) -> tuple[int, float, f
     with tempfile.TemporaryDirectory() as folder:
         found = tune(problem, Path(folder), budget, problem.spec.seed, method, options, True)
     return found.result.nfev, found.wall_time_s, found.result.fun
+
+
+def options_for(method: str, given: dict) -> dict:
+    """The spec's optimiser options that ``method`` also takes, as ``tune --optimiser``
+    passes them; for ``hybrid`` over the defaults ``HYBRID``."""
+    taken = {key: value for key, value in given.items() if key in option_names(method)}
+    return {**(HYBRID if method == "hybrid" else {}), **taken}
 
 
 def gradient_blocker(problem) -> str | None:
@@ -73,8 +81,8 @@ def main() -> None:
     paths = sorted((ROOT / "configs").glob("*.yaml"))
     if args.configs:
         paths = [p for p in paths if p.stem in args.configs]
-    print(f"load average {os.getloadavg()[0]:.1f}; hybrid options {HYBRID} unless the spec "
-          "gives its own\n")
+    print(f"load average {os.getloadavg()[0]:.1f}; each method takes the spec's options it "
+          f"knows, hybrid over {HYBRID}\n")
     print("| config | method | simulations | wall time s | final loss | feasible |")
     print("|---|---|---|---|---|---|")
     notes = []
@@ -85,12 +93,9 @@ def main() -> None:
         if blocker is not None:
             notes.append(f"{path.stem}: skipped, its controller cannot run on CasADi ({blocker})")
             continue
-        given = problem.spec.optimiser
-        cmaes = dict(given.options) if given.name == "cmaes" else {}
-        hybrid = dict(given.options) if given.name == "hybrid" else HYBRID
-        methods = [("cmaes", budget, cmaes), ("hybrid", budget // 2, hybrid),
-                   ("ipopt", budget // 2, {})]
-        for method, share, options in methods:
+        for method, share in (("cmaes", budget), ("hybrid", budget // 2),
+                              ("ipopt", budget // 2)):
+            options = options_for(method, problem.spec.optimiser.options)
             simulations, wall, loss = run(problem, method, share, options)
             print(f"| {path.stem} | {method} | {simulations} | {wall:.1f} | {loss:.6g} "
                   f"| {'yes' if loss < INFEASIBLE else 'no'} |", flush=True)
