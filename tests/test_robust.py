@@ -12,7 +12,6 @@ import pytest
 import yaml
 from scipy import stats
 
-from conftest import POSITION_CLAMP
 
 from objectives.specs import INFEASIBLE
 
@@ -26,8 +25,9 @@ from tuner.uncertainty import EVALUATION, TUNING, read_uncertainty
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "configs" / "balancing_robot_pid.yaml"
 ROBUST = ROOT / "configs" / "balancing_robot_pid_robust.yaml"
-# the robust config has no position clamp: the nominal design for it is the unclamped one
-TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_unclamped.yaml"
+# the robust config's loops are the main job's, clamp included: its nominal design is the
+# main job's tuned one
+TUNED = ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml"
 
 
 def test_samples_follow_their_distributions_and_repeat_with_the_seed() -> None:
@@ -104,9 +104,9 @@ def test_robust_fractions_match_independent_simulations(tmp_path: Path, capsys) 
     assert "<th>Samples meeting every constraint</th>" in page
     assert "(figures/robust_metrics.png)" in (out / "robust.md").read_text()
     labels = [c["label"] for c in report["controllers"]]
-    assert labels == ["paper (Ziegler-Nichols)", "balancing_robot_pid_unclamped"]
+    assert labels == ["paper (Ziegler-Nichols)", "balancing_robot_pid_tuned"]
     tuned = report["controllers"][1]
-    tag = "balancing_robot_pid_unclamped"
+    tag = "balancing_robot_pid_tuned"
     names = [f"{c['scenario']}.{c['signal']}.{c['metric']}" for c in tuned["constraints"]]
     bounds = np.array([c["bound"] for c in tuned["constraints"]])
     values = np.array([[float(row[f"{tag}:{n}"]) for n in names] for row in rows])
@@ -123,7 +123,7 @@ def test_robust_fractions_match_independent_simulations(tmp_path: Path, capsys) 
 
     # Oracle: a few sampled masses written into the nominal spec as a plain plant
     # parameter, each built and evaluated on its own, reproduce their rows.
-    nominal = yaml.safe_load(NOMINAL.read_text().replace(POSITION_CLAMP, ""))
+    nominal = yaml.safe_load(NOMINAL.read_text())
     nominal.pop("baseline")
     for n in sorted({0, 1, worst["sample"]}):
         nominal["plant"]["params"] = {"Mp": float(rows[n]["Mp"])}
@@ -151,7 +151,7 @@ def test_worst_case_objective_bounds_the_nominal_and_the_mean_lies_within(
     nominal = dataclasses.replace(problem, variants={}).loss(z)
     assert np.all(worst >= nominal)
     # Oracle: one plain problem per variant, the mass set in the spec.
-    plain = yaml.safe_load(NOMINAL.read_text().replace(POSITION_CLAMP, ""))
+    plain = yaml.safe_load(NOMINAL.read_text())
     plain.pop("baseline")
     plain["stability"] = {"search": False}
     per_variant = []
