@@ -1,8 +1,8 @@
 """Compare the optimisers on every shipped config: simulations, wall time, final loss.
 
 For each ``configs/*.yaml`` it tunes with CMA-ES at the spec's budget, and with
-``hybrid`` and ``ipopt`` at half of it (each with the spec's options that it takes, as
-``tuner tune --optimiser`` passes them; hybrid over the defaults ``HYBRID``), each through ``tuner.tune.tune`` (the
+``hybrid`` and ``ipopt`` at half of it (each with the spec's options when the spec names
+it; hybrid otherwise with ``HYBRID``, the others with the spec's options they take), each through ``tuner.tune.tune`` (the
 same path as ``tuner tune``, records in a temporary folder), and prints one
 Markdown table. A config whose controller cannot run on the CasADi backend is
 skipped, with the reason. ``--jit`` also times one
@@ -42,11 +42,17 @@ def run(problem, method: str, budget: int, options: dict) -> tuple[int, float, f
     return found.result.nfev, found.wall_time_s, found.result.fun
 
 
-def options_for(method: str, given: dict) -> dict:
-    """The spec's optimiser options that ``method`` also takes, as ``tune --optimiser``
-    passes them; for ``hybrid`` over the defaults ``HYBRID``."""
-    taken = {key: value for key, value in given.items() if key in option_names(method)}
-    return {**(HYBRID if method == "hybrid" else {}), **taken}
+def options_for(method: str, given: str, options: dict) -> dict:
+    """``method``'s options on a spec whose optimiser is ``given`` with ``options``: those
+    options if it is the spec's own; ``HYBRID`` for a hybrid the spec does not name (its
+    CMA-ES stage has half the budget, so the spec's CMA-ES population would leave it few
+    generations); else the spec's options that it also takes, as ``tune --optimiser``
+    passes them."""
+    if method == given:
+        return dict(options)
+    if method == "hybrid":
+        return dict(HYBRID)
+    return {key: value for key, value in options.items() if key in option_names(method)}
 
 
 def gradient_blocker(problem) -> str | None:
@@ -81,8 +87,8 @@ def main() -> None:
     paths = sorted((ROOT / "configs").glob("*.yaml"))
     if args.configs:
         paths = [p for p in paths if p.stem in args.configs]
-    print(f"load average {os.getloadavg()[0]:.1f}; each method takes the spec's options it "
-          f"knows, hybrid over {HYBRID}\n")
+    print(f"load average {os.getloadavg()[0]:.1f}; hybrid options {HYBRID} unless the spec "
+          "names hybrid; the others take the spec's options they know\n")
     print("| config | method | simulations | wall time s | final loss | feasible |")
     print("|---|---|---|---|---|---|")
     notes = []
@@ -95,7 +101,8 @@ def main() -> None:
             continue
         for method, share in (("cmaes", budget), ("hybrid", budget // 2),
                               ("ipopt", budget // 2)):
-            options = options_for(method, problem.spec.optimiser.options)
+            given = problem.spec.optimiser
+            options = options_for(method, given.name, given.options)
             simulations, wall, loss = run(problem, method, share, options)
             print(f"| {path.stem} | {method} | {simulations} | {wall:.1f} | {loss:.6g} "
                   f"| {'yes' if loss < INFEASIBLE else 'no'} |", flush=True)
