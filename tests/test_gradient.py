@@ -312,7 +312,10 @@ def test_non_smooth_fuzzy_loops_are_a_one_line_error(optimiser: str, tmp_path: P
 
 @pytest.mark.slow
 def test_ipopt_tunes_smooth_flc_gains_and_sets() -> None:
-    problem = build(spec_module.load(FLC))
+    # without the position clamp, whose kink the smooth start cannot get past, the start
+    # is feasible
+    clamp = "      output_limits: [-3, 3]\n"
+    problem = build(spec_module.load_text(FLC.read_text().replace(clamp, ""), FLC))
     # the time-domain loss only: the stability screen has its own tests
     problem = dataclasses.replace(problem, spec=dataclasses.replace(
         problem.spec, stability=dataclasses.replace(problem.spec.stability, search=False)))

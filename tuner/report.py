@@ -121,8 +121,10 @@ def report_blocks(comparison: Comparison) -> list[Block]:
                                  "`baselines.lqr` weights) over each regulation scenario, "
                                  "divided by x0ᵀ P x0 of the LQR optimum on the linearisation: "
                                  "a lower bound for any linear controller."),
-                       Bullets(tuple(f"{name}: cost {r['cost']:.4g}, LQR bound "
-                                     f"{r['lqr_bound']:.4g}, ratio {r['ratio']:.3g}"
+                       # a controller that fell has no finite cost (null in the records)
+                       Bullets(tuple(f"{name}: cost {format_value(r['cost'])}, LQR bound "
+                                     f"{format_value(r['lqr_bound'])}, ratio "
+                                     f"{format_value(r['ratio'])}"
                                      for name, r in ratios.items()))]
     blocks += _robust_blocks(comparison)
     blocks += _fuzzy_blocks(comparison)
