@@ -80,3 +80,15 @@ def third_order(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
         return path
 
     return write
+
+
+def load_error(tmp_path: Path, spec: dict) -> str:
+    """The message of the SpecError that loading ``spec`` (written into ``tmp_path``) raises."""
+    from tuner import spec as spec_module
+    from tuner.errors import SpecError
+
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    with pytest.raises(SpecError) as error:
+        spec_module.load(path)
+    return str(error.value)

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import load_error
 from tuner import spec as spec_module
 from tuner.cli import main
-from tuner.errors import SpecError
 from tuner.problem import build
 from tuner.spec import read_gains_file
 from tuner.tune import trace_tags
@@ -160,11 +160,7 @@ def test_bad_baseline_lists_are_one_line_errors(tmp_path: Path, report, message:
     spec = yaml.safe_load(ROBOT.read_text())
     spec["baselines"]["report"] = report
     spec.pop("baseline")
-    path = tmp_path / "spec.yaml"
-    path.write_text(yaml.safe_dump(spec))
-    with pytest.raises(SpecError) as error:
-        spec_module.load(path)
-    assert str(error.value).startswith(message)
+    assert load_error(tmp_path, spec).startswith(message)
 
 
 def test_trace_tags_never_collide() -> None:

@@ -14,7 +14,7 @@ import pytest
 import yaml
 from scipy.linalg import solve_continuous_lyapunov
 
-from conftest import KU, TU
+from conftest import KU, TU, load_error
 from tuner import spec as spec_module
 from tuner.baselines import design
 from tuner.baselines.lqr import cost_ratios, lqr
@@ -200,11 +200,7 @@ def test_bad_baseline_settings_are_one_line_errors(tmp_path: Path, section: dict
     spec = yaml.safe_load(CONFIG.read_text())
     spec["baselines"] = section
     spec.pop("baseline")
-    path = tmp_path / "spec.yaml"
-    path.write_text(yaml.safe_dump(spec))
-    with pytest.raises(SpecError) as error:
-        spec_module.load(path)
-    assert str(error.value).startswith(message)
+    assert load_error(tmp_path, spec).startswith(message)
 
 
 def test_baseline_command_writes_gains_that_evaluate_scores(third_order, tmp_path: Path,
