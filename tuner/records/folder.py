@@ -550,5 +550,8 @@ def deferred_signals() -> Iterator[None]:
         raise Interrupted(held[0])
 
 
-SIGN_CONVENTION = ("Loops compute u = kp e + ki integral(e) + kd de/dt with e = r - y;\n"
-                   "mix.<input>.<loop> is the weight of a loop's output in a plant input.")
+SIGN_CONVENTION = ("PID loops compute u = kp (b r - y) + ki integral(r - y) + kd d/dt (c r - y)\n"
+                   "with e = r - y, b = c = 1 unless given; `parallel:` gives each PID loop\n"
+                   "in this form (kp, ki, kd), whatever form it was tuned in (standard: kp, ti,\n"
+                   "td, n; series). mix.<input>.<loop> is the weight of a loop's output in a\n"
+                   "plant input.")
