@@ -20,6 +20,17 @@ def run(name: str, fun, dim: int = 4, budget: int = 3000, seed: int = 0, **kwarg
     return get_optimiser(name)(fun, dim, budget, np.random.default_rng(seed), **kwargs)
 
 
+@pytest.mark.parametrize("name", ["cmaes"])
+def test_a_start_near_the_bounds_is_evaluated_as_given(name):
+    """pycma's bound transform moves an injected point near a bound (0.018 -> 0.023);
+    the start itself must be evaluated, so the run never ends worse than its start."""
+    fun = Recorder(sphere)
+    x0 = np.array([0.018, 0.985, 0.001, 0.6])
+    res = run(name, fun, budget=40, x0=x0)
+    assert np.array_equal(fun.batches[0][0], x0)
+    assert res.fun <= float(sphere(x0[None, :])[0])
+
+
 @pytest.mark.parametrize("name", ALL)
 def test_finds_shifted_sphere_optimum(name):
     res = run(name, sphere)

@@ -35,7 +35,7 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         Generator seeded from ``rng``, never from the global ``numpy.random``.
     x0
         Initial mean in the unit cube; default the centre. When given, it is also
-        evaluated as a member of the first generation.
+        evaluated, exactly as given, as the first member of the first generation.
     callback
         Called after every generation with the best-so-far; True stops.
     steps
@@ -69,10 +69,26 @@ def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
         options["CMA_stds"] = np.asarray(steps, dtype=float)
     mean = start_point(x0, dim)
     es = cma.CMAEvolutionStrategy(mean, sigma0, options)
+    #: pycma's copy of the injected start, while the start stands in for it
+    injected: list[np.ndarray] = []
     if x0 is not None:
         es.inject([mean], force=True)  # the start itself is one of the first candidates
+
+    def ask() -> list[np.ndarray]:
+        solutions = list(es.ask())
+        if x0 is not None and es.countiter == 0 and not injected:
+            # pycma returns the injected point through its bound transform, which moves a
+            # coordinate near a bound (0.018 came back as 0.023): evaluate the start itself
+            injected.append(solutions[0])
+            solutions[0] = mean.copy()
+        return solutions
+
+    def tell(solutions: list[np.ndarray], losses: np.ndarray) -> None:
+        if injected:   # pycma is told about the solutions it asked
+            solutions = [injected.pop(), *solutions[1:]]
+        es.tell(solutions, losses)
 
     def stop() -> str:
         return ", ".join(f"pycma {key}={value}" for key, value in es.stop().items())
 
-    return run_ask_tell(es.ask, es.tell, stop, tracker)
+    return run_ask_tell(ask, tell, stop, tracker)
