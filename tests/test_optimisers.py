@@ -169,3 +169,38 @@ def test_steps_scale_the_first_moves_per_coordinate(name: str) -> None:
     first = np.vstack(seen)[:8]
     spread = np.abs(first - start).max(axis=0)
     assert spread[2] < 0.05 * max(spread[0], spread[1])
+
+
+def test_cmaes_restarts_with_twice_the_population_and_ends_when_stalled():
+    """On a loss that varies by less than 0.1 % nothing counts as a gain: a run restarts
+    after restart_after of the budget (at least ten generations) with twice the
+    population, and the search ends once stall of the budget has passed without a gain,
+    short of the budget."""
+    fun = Recorder(lambda Z: 1.0 + 1e-6 * np.sum((Z - 0.3) ** 2, axis=1))
+    res = run("cmaes", fun, budget=2000, popsize=8, restart_after=0.1, stall=0.25)
+    sizes = [len(b) for b in fun.batches]
+    first_restart = sizes.index(16)
+    assert set(sizes[:first_restart]) == {8} and sizes == sorted(sizes)
+    assert set(sizes) == {8, 16, 32}                      # runs of 200 evaluations
+    assert 8 + 200 <= 8 * first_restart < 8 + 200 + 8     # idle for 10 % of 2000
+    assert 8 + 500 <= res.nfev < 8 + 500 + 16              # idle for 25 % of 2000
+    assert res.success and res.message.startswith("stalled")
+
+
+def test_cmaes_without_restarts_is_one_run():
+    fun = Recorder(lambda Z: 1.0 + 1e-6 * np.sum((Z - 0.3) ** 2, axis=1))
+    res = run("cmaes", fun, budget=2000, popsize=8, restarts=0, restart_after=0.1)
+    assert {len(b) for b in fun.batches} == {8}
+    assert res.nfev < 2000 and "no gain" in res.message
+
+
+def test_cmaes_restarts_find_more_on_a_multimodal_loss():
+    """Rastrigin in 4-D: IPOP restarts end lower than one run on the same budget."""
+    def rastrigin(Z):
+        X = 10.24 * Z - 5.12 + 0.7
+        return 10 * X.shape[1] + np.sum(X ** 2 - 10 * np.cos(2 * np.pi * X), axis=1)
+
+    one = [run("cmaes", rastrigin, budget=6000, seed=s, restarts=0, stall=1.0).fun
+           for s in range(4)]
+    many = [run("cmaes", rastrigin, budget=6000, seed=s, stall=1.0).fun for s in range(4)]
+    assert np.mean(many) < np.mean(one)

@@ -1,4 +1,4 @@
-"""What the optimisers share: the result type, the evaluation tracker, the ask/tell loop.
+"""What the optimisers share: the result type, the evaluation tracker, the start point.
 
 Every optimiser works in the unit cube ``[0, 1]^n`` on a batched objective
 ``fun(Z) -> losses`` with ``Z`` of shape ``(K, n)`` and ``losses`` of shape
@@ -16,7 +16,7 @@ rollouts, adds them to the count with `BestTracker.charge`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -27,7 +27,6 @@ __all__ = [
     "Optimiser",
     "BestTracker",
     "StopRun",
-    "run_ask_tell",
     "start_point",
     "child_rng",
 ]
@@ -84,6 +83,10 @@ class Optimiser(Protocol):
                  **options: Any) -> OptimizeResult: ...
 
 
+#: The relative fall of the best loss that counts as progress (`BestTracker.gained_at`).
+GAIN = 1e-3
+
+
 class StopRun(Exception):
     """Raised by `BestTracker` to end a run; the argument is the final message.
 
@@ -114,6 +117,9 @@ class BestTracker:
         first evaluation).
     nfev, nit
         Rows evaluated and iterations completed so far.
+    gained_at
+        ``nfev`` when the best loss last fell by more than ``GAIN`` of the best at
+        the gain before (0 before the first evaluation): the search has stalled since.
     """
 
     def __init__(self, fun: Objective, dim: int, budget: int,
@@ -130,6 +136,8 @@ class BestTracker:
         self.fun = np.inf
         self.nfev = 0
         self.nit = 0
+        self.gained_at = 0
+        self._gained = np.inf   # the best loss at gained_at
 
     @property
     def remaining(self) -> int:
@@ -160,6 +168,8 @@ class BestTracker:
         self.nfev += len(Z)
         if len(Z) and losses.min() < self.fun:
             best = int(np.argmin(losses))
+            if not losses[best] >= self._gained - GAIN * abs(self._gained):
+                self.gained_at, self._gained = self.nfev, float(losses[best])
             self.x, self.fun = Z[best].copy(), float(losses[best])
         if truncated:
             raise StopRun(f"budget of {self.budget} evaluations exhausted")
@@ -210,39 +220,6 @@ class BestTracker:
         except StopRun as stop:
             success, message = False, str(stop)
         return self.result(success, message)
-
-
-def run_ask_tell(ask: Callable[[], Sequence[np.ndarray]],
-                 tell: Callable[[Sequence[np.ndarray], np.ndarray], Any],
-                 stop: Callable[[], str],
-                 tracker: BestTracker) -> OptimizeResult:
-    """Drive an ask/tell optimiser, one batched objective call per generation.
-
-    The loop of pycma's ``OOOptimizer.optimize``: while ``stop()`` is empty,
-    ask for a generation, evaluate it in one call, tell the losses back, and
-    end the iteration (callback). A generation that does not fit in the
-    remaining budget is truncated to the rows that fit, which are evaluated but
-    not told, and the run ends.
-
-    Parameters
-    ----------
-    ask
-        Returns the next generation as a sequence of points.
-    tell
-        Receives the generation exactly as asked and its losses.
-    stop
-        Returns a non-empty reason once the optimiser has converged.
-    tracker
-        Objective wrapper holding the budget and the callback.
-    """
-    def solve() -> tuple[bool, str]:
-        while not (reason := stop()):
-            solutions = ask()
-            tell(solutions, tracker(np.asarray(solutions)))
-            tracker.end_iteration()
-        return True, reason
-
-    return tracker.run(solve)
 
 
 def start_point(x0: np.ndarray | None, dim: int) -> np.ndarray:

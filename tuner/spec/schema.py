@@ -659,13 +659,27 @@ def _mutation_range(value: float | list[float]) -> float | list[float]:
     return value
 
 
+#: A fraction of the budget, in (0, 1].
+BudgetFraction = Annotated[float, Field(allow_inf_nan=False, gt=0, le=1)]
+
+
 class CmaesOptions(Base):
-    """CMA-ES: candidates per generation, initial step on the unit cube."""
+    """CMA-ES: candidates per generation, initial step on the unit cube, restarts (IPOP)."""
 
     popsize: Annotated[Popsize, Field(ge=2)] = _default()
-    """Candidates per generation (absent: pycma's 4 + floor(3 ln n), n parameters)."""
+    """Candidates per generation of the first run (absent: pycma's 4 + floor(3 ln n), n
+    parameters); each restart doubles it."""
     sigma0: Positive = _default()
-    """The initial step size, on the unit cube."""
+    """The initial step size of every run, on the unit cube."""
+    restarts: Annotated[int, Field(ge=0, le=100)] = _default()
+    """The most restarts from the best point so far (0: one run of plain CMA-ES)."""
+    restart_after: BudgetFraction = _default()
+    """A run restarts after this fraction of the budget without a gain of more than
+    0.1 % (and at least ten generations), or when pycma's own tests end it (absent: 1,
+    only the latter)."""
+    stall: BudgetFraction = _default()
+    """The search ends after this fraction of the budget without a gain of more than
+    0.1 % (absent: 1, it uses its budget)."""
 
 
 class DeOptions(Base):
