@@ -28,8 +28,8 @@ class ConstraintResult:
     margin
         ``bound - value``, in the metric's unit: >= 0 when met.
     relative_margin
-        ``margin`` over ``max(|bound|, 1e-6)``; -inf where the plant fell or the value is
-        not finite.
+        ``margin`` over the constraint's unit (``max(|bound|, 1e-6)``, or an envelope's
+        size); -inf where the plant fell or the value is not finite.
     passed
         Whether it is met.
     """

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from tuner.model.signals import Signal
+from tuner.objectives.envelope import Envelope
 
 __all__ = ["ChannelSpec", "ScenarioSpec", "CostTerm", "SensorSpec", "StabilitySpec"]
 
@@ -60,7 +61,8 @@ class ChannelSpec:
     ``scale`` (signal units) is what relative metrics divide by; None means the size
     of the move ``|r_final - y0|``. ``band`` is the settling band as a fraction of
     the scale. ``target`` is what the signal settles to: ``reference`` or ``final``
-    (its own last value, e.g. the lean that holds a steady push).
+    (its own last value, e.g. the lean that holds a steady push). ``envelope`` bounds
+    a response in time; ``bounds`` then holds ``envelope: 0`` (its largest excess).
     """
 
     signal: str
@@ -68,6 +70,7 @@ class ChannelSpec:
     scale: float | None
     band: float
     target: str = "reference"
+    envelope: Envelope | None = None
 
 
 @dataclass(frozen=True)

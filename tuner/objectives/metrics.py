@@ -43,6 +43,10 @@ Response metrics, ``f(t, y, r, *, scale=None, band=0.02)``:
 ``iae`` [units of y * s], ``ise`` [(units of y)^2 * s], ``itae`` [units of y * s^2]
     Trapezoidal integrals over ``t`` (``numpy.trapezoid``) of ``|e|``,
     ``e**2`` and ``tau*|e|``.
+``envelope`` [units of y]
+    ``max over samples of max(y - upper(tau), lower(tau) - y)`` for the signal's
+    envelope (``tuner.objectives.envelope``), given as the further keyword
+    ``envelope``; at most 0 inside it.
 
 Input metrics, ``f(t, u, *, low=-inf, high=inf, dt_hold=None)``:
 
@@ -82,12 +86,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tuner.objectives import smooth
+from tuner.objectives.envelope import Envelope
 from tuner.objectives.smooth import InputValue, ResponseConstraint, ResponseValue
 
 __all__ = [
     "METRICS",
     "MetricInfo",
     "effort",
+    "envelope",
     "iae",
     "ise",
     "itae",
@@ -422,6 +428,38 @@ def itae(
     return _integral(t, (t - t[0]) * np.abs(r - y))
 
 
+@_quiet
+def envelope(
+    t: ArrayLike, y: ArrayLike, r: ArrayLike, *, scale: ArrayLike | None = None,
+    band: float = 0.02, envelope: Envelope | None = None
+) -> Array:
+    """Largest excess of each row over its envelope (``tuner.objectives.envelope``).
+
+    Parameters
+    ----------
+    t : (N,) array, s
+        Sample times; the envelope's times are ``tau = t - t[0]``.
+    y : (R, N) array, units of y
+        Outputs.
+    r, scale, band
+        Ignored.
+    envelope
+        The bounds (required).
+
+    Returns
+    -------
+    (R,) array, units of y
+        ``max over samples of max(y - upper(tau), lower(tau) - y)``: at most 0 where
+        the row stays inside; ``-inf`` if no sample lies in either side's time range;
+        NaN where a sample is NaN.
+    """
+    if envelope is None:
+        raise ValueError("the envelope metric needs the signal's envelope")
+    t, y = _traces(t, y)
+    excess = envelope.excess(t - t[0], y)
+    return np.where(np.isnan(y).any(axis=1), np.nan, np.max(excess, axis=1))
+
+
 # ---------------------------------------------------------- input metrics
 
 
@@ -566,8 +604,13 @@ class MetricInfo:
         of a gradient optimiser.
     smooth_constraint
         The smooth form ``g <= 0`` of ``metric <= bound`` where it is not the
-        normalised excess of ``smooth`` (the two times, which have no smooth value),
-        else None.
+        normalised excess of ``smooth`` (the two times and the envelope, which have no
+        smooth value), else None.
+    envelope
+        Whether the spec bounds it by the signal's envelope (``envelope: {upper,
+        lower}``) rather than a number: it is then called with the keyword
+        ``envelope`` (a `~tuner.objectives.envelope.Envelope`) and constrained
+        ``<= 0``, and is no cost term.
     """
 
     function: Callable[..., Array]
@@ -579,6 +622,7 @@ class MetricInfo:
     relative: bool = False
     smooth: ResponseValue | InputValue | None = None
     smooth_constraint: ResponseConstraint | None = None
+    envelope: bool = False
 
     @property
     def name(self) -> str:
@@ -616,6 +660,9 @@ METRICS: dict[str, MetricInfo] = _table(
                "ISE", smooth=smooth.ise),
     MetricInfo(itae, "signal*s^2", "response", "trapezoidal integral of (t - t0)*|r - y|",
                "ITAE", reported=True, smooth=smooth.itae),
+    MetricInfo(envelope, "signal", "response",
+               "largest excess over the envelope, max(y - upper, lower - y)",
+               "Envelope excess", smooth_constraint=smooth.envelope_constraint, envelope=True),
     MetricInfo(effort, "input^2*s", "input", "trapezoidal integral of u^2",
                "Effort ∫u² dt", reported=True, smooth=smooth.effort),
     MetricInfo(peak_abs, "input", "input", "largest absolute input |u|",

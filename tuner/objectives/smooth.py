@@ -42,17 +42,23 @@ last word on every answer:
     ``q = s (y - y0) / |delta|``. For a response that crosses each level once this
     is the exact rise time as ``w -> 0``; a later dip back below 90 % adds to it,
     on the safe side.
+``envelope``
+    Exact, one constraint per bounded sample: ``(y_k - upper(tau_k)) / size`` and
+    ``(lower(tau_k) - y_k) / size`` (``size`` the envelope's, as the loss divides by),
+    already smooth; so a ``g`` of an envelope is a column of several entries.
 ``saturation_time``
     ``dt_hold`` times the sum over samples of ``sigmoid((v - high) / w + 3) +
     sigmoid((low - v) / w + 3)``, with ``w`` the width times ``(high - low) / 2``: a
     smooth count of the samples whose command reaches a limit (0.95 at the limit
     itself, as good as 0 a few widths inside).
 
-Metrics with a smooth value (all but the two times) may also be cost terms.
+Metrics with a smooth value (all but the two times and the envelope) may also be cost
+terms.
 
 Each smooth form is a function of one prepared window (`Response`, `Input`) and the
 `Smoothing`; ``tuner.objectives.metrics.METRICS`` maps each metric's name to its smooth
-value (``MetricInfo.smooth``) and, for the two times, to its smooth constraint
+value (``MetricInfo.smooth``) and, for the two times and the envelope, to its smooth
+constraint
 (``MetricInfo.smooth_constraint``). This module does not import that table (the table
 imports this module), and it imports casadi only inside the functions that build
 expressions, so the table loads without casadi.
@@ -65,11 +71,13 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from tuner.objectives.envelope import Envelope
+
 __all__ = ["Smoothing", "Response", "Input", "SmoothForms", "ResponseValue", "InputValue",
            "ResponseConstraint", "response_value", "input_value", "response_constraint",
            "input_constraint", "iae", "ise", "itae", "overshoot", "peak_error",
            "steady_state_error", "effort", "peak_abs", "saturation_time",
-           "settling_time_constraint", "rise_time_constraint"]
+           "settling_time_constraint", "rise_time_constraint", "envelope_constraint"]
 
 
 @dataclass(frozen=True)
@@ -112,6 +120,8 @@ class Response:
         (+1 where ``delta == 0``).
     scale : expression or float, units of y
         The spec's ``scale``, else ``|delta|``.
+    envelope
+        The signal's envelope, None without one.
     """
 
     tau: np.ndarray
@@ -121,6 +131,7 @@ class Response:
     delta: Any
     s: Any
     scale: Any
+    envelope: Envelope | None = None
 
 
 @dataclass(frozen=True)
@@ -200,7 +211,8 @@ def _excess(value: Any, bound: float) -> Any:
     return (value - bound) / max(abs(bound), 1e-6)
 
 
-def _response(tau: np.ndarray, y: Any, r: Any, scale: float | None, target: str) -> Response:
+def _response(tau: np.ndarray, y: Any, r: Any, scale: float | None, target: str,
+              envelope: Envelope | None = None) -> Response:
     """The window of a response ``y`` against ``r`` (``target="final"``: its last value)."""
     import casadi as ca
 
@@ -209,7 +221,7 @@ def _response(tau: np.ndarray, y: Any, r: Any, scale: float | None, target: str)
     rf = r[r.numel() - 1]
     delta = rf - y[0]
     s = ca.if_else(delta >= 0, 1.0, -1.0)
-    return Response(tau, y, r, rf, delta, s, s * delta if scale is None else scale)
+    return Response(tau, y, r, rf, delta, s, s * delta if scale is None else scale, envelope)
 
 
 # ---------------------------------------------------------- response values
@@ -309,6 +321,19 @@ def rise_time_constraint(w: Response, bound: float, band: float, smoothing: Smoo
     return _excess(rise, bound)
 
 
+def envelope_constraint(w: Response, bound: float, band: float, smoothing: Smoothing) -> Any:
+    """Every bounded sample inside the envelope, one entry per sample and side, over the
+    envelope's ``size`` (see the module); ``bound`` (0) and ``band`` are not read."""
+    import casadi as ca
+
+    if w.envelope is None:
+        raise ValueError("the envelope constraint needs the signal's envelope")
+    upper, lower = w.envelope.limits(w.tau)
+    g = [(w.y[k] - upper[k]) / w.envelope.size for k in np.flatnonzero(np.isfinite(upper))]
+    g += [(lower[k] - w.y[k]) / w.envelope.size for k in np.flatnonzero(np.isfinite(lower))]
+    return ca.vertcat(*g)
+
+
 # ------------------------------------------------------------------ by metric
 
 
@@ -320,12 +345,14 @@ def _value(forms: SmoothForms) -> Callable[..., Any]:
 
 
 def response_value(forms: SmoothForms, tau: np.ndarray, y: Any, r: Any, scale: float | None,
-                   smoothing: Smoothing, target: str = "reference") -> Any:
+                   smoothing: Smoothing, target: str = "reference",
+                   envelope: Envelope | None = None) -> Any:
     """The smooth value of a response metric, in the metric's unit (see the module).
 
-    ``target`` is ``"reference"`` (settle to ``r``) or ``"final"`` (to ``y``'s last value).
+    ``target`` is ``"reference"`` (settle to ``r``) or ``"final"`` (to ``y``'s last value);
+    ``envelope`` the signal's envelope, if it has one.
     """
-    return _value(forms)(_response(tau, y, r, scale, target), smoothing)
+    return _value(forms)(_response(tau, y, r, scale, target, envelope), smoothing)
 
 
 def input_value(forms: SmoothForms, tau: np.ndarray, u: Any, v: Any,
@@ -336,10 +363,10 @@ def input_value(forms: SmoothForms, tau: np.ndarray, u: Any, v: Any,
 
 def response_constraint(forms: SmoothForms, bound: float, tau: np.ndarray, y: Any, r: Any,
                         scale: float | None, band: float, smoothing: Smoothing,
-                        target: str = "reference") -> Any:
+                        target: str = "reference", envelope: Envelope | None = None) -> Any:
     """``g`` with ``g <= 0`` the smooth form of ``metric(y) <= bound`` (see the module);
-    ``target`` as for `response_value`."""
-    window = _response(tau, y, r, scale, target)
+    ``target`` and ``envelope`` as for `response_value`."""
+    window = _response(tau, y, r, scale, target, envelope)
     if forms.smooth_constraint is not None:
         return forms.smooth_constraint(window, bound, band, smoothing)
     return _excess(_value(forms)(window, smoothing), bound)

@@ -5,8 +5,9 @@ candidate that stays up and meets every constraint before every one that does no
 
 - feasible: ``loss = min(cost, 1e6)``;
 - standing but violating: ``loss = 1e7 + 1e6 * min(violation, 1000)``, where
-  ``violation`` sums ``min((value - bound) / max(|bound|, 1e-6), 10)`` over the violated
-  constraints (a non-finite value counts 10);
+  ``violation`` sums ``min((value - bound) / unit, 10)`` over the violated constraints
+  (a non-finite value counts 10), ``unit`` the constraint's own scale where it has one
+  (an envelope's size), else ``max(|bound|, 1e-6)``;
 - fallen or diverged in any scenario: ``loss = 1e10 + 1e9 * (1 - survival)``, with
   ``survival`` the mean over scenarios of the fraction of the duration survived.
 
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from tuner.objectives.envelope import Envelope
 from tuner.objectives.metrics import METRICS
 
 __all__ = ["Constraint", "Channel", "Assessment", "assess", "FEASIBLE_CAP"]
@@ -32,12 +34,22 @@ VIOLATION_CAP = 10.0
 
 @dataclass(frozen=True)
 class Constraint:
-    """``metric(signal) <= bound`` in ``scenario``."""
+    """``metric(signal) <= bound`` in ``scenario``.
+
+    ``scale`` (the metric's unit) is what its excess is divided by, for a bound of 0
+    that has a natural size (an envelope's); None: ``max(|bound|, 1e-6)``.
+    """
 
     scenario: str
     signal: str
     metric: str
     bound: float
+    scale: float | None = None
+
+    @property
+    def unit(self) -> float:
+        """What the loss divides this constraint's excess by, the metric's unit."""
+        return self.scale if self.scale is not None else max(abs(self.bound), 1e-6)
 
 
 @dataclass(frozen=True)
@@ -70,6 +82,8 @@ class Channel:
         response metrics see the last value as the reference.
     limits
         For an input: its actuator limits ``(low, high)``.
+    envelope
+        For a response: its envelope (times from the window's start), None without one.
     """
 
     scenario: str
@@ -83,6 +97,7 @@ class Channel:
     band: float = 0.02
     limits: tuple[float, float] = (-np.inf, np.inf)
     target: str = "reference"
+    envelope: Envelope | None = None
 
     def metric(self, name: str, trace: Any, dt_hold: float) -> np.ndarray:
         """One metric of this channel for every candidate, ``(K,)``."""
@@ -99,7 +114,8 @@ class Channel:
             r = np.zeros_like(y)
         else:
             r = trace.r[self.rows, self.window, self.reference]
-        return info.function(t, y, r, scale=self.scale, band=self.band)
+        extra = {"envelope": self.envelope} if info.envelope else {}
+        return info.function(t, y, r, scale=self.scale, band=self.band, **extra)
 
 
 @dataclass(frozen=True)
@@ -141,11 +157,12 @@ class Assessment:
         return bounds[None, :] - self.values
 
     def relative_margins(self) -> np.ndarray:
-        """``(K, C)`` (bound - value) / max(|bound|, 1e-6); -inf where the plant fell or the
-        value is not finite."""
+        """``(K, C)`` (bound - value) / the constraint's ``unit``; -inf where the plant
+        fell or the value is not finite."""
         bounds = np.array([c.bound for c in self.constraints])
+        units = np.array([c.unit for c in self.constraints])
         with np.errstate(invalid="ignore"):
-            m = (bounds - self.values) / np.maximum(np.abs(bounds), 1e-6)
+            m = (bounds - self.values) / units
         return np.where(np.isfinite(m) & ~self.fell[:, None], m, -np.inf)
 
 
@@ -196,11 +213,11 @@ def assess(trace: Any, channels: dict[tuple[str, str], Channel],
     values = np.column_stack([metrics[(c.scenario, c.signal, c.metric)] for c in constraints]) \
         if constraints else np.zeros((k, 0))
     bounds = np.array([c.bound for c in constraints])
+    units = np.array([c.unit for c in constraints])
     finite = np.isfinite(values)
     passed = finite & (values <= bounds)
     with np.errstate(invalid="ignore"):
-        excess = np.where(finite, (values - bounds) / np.maximum(np.abs(bounds), 1e-6),
-                          VIOLATION_CAP)
+        excess = np.where(finite, (values - bounds) / units, VIOLATION_CAP)
     violation = np.where(passed, 0.0, np.minimum(excess, VIOLATION_CAP)).sum(axis=1)
 
     cost = np.zeros(k)

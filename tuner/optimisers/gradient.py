@@ -77,7 +77,8 @@ class SmoothProblem:
     constraints
         ``(C,)`` expression, feasible where every entry is ``<= 0``.
     labels
-        ``scenario.signal.metric`` of each constraint.
+        ``scenario.signal.metric`` of each entry of ``constraints`` (an envelope has one
+        per bounded sample and side).
     """
 
     z: Any
@@ -178,8 +179,8 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
             else:
                 g = response_constraint(METRICS[c.metric], bound, tau, **args, band=ch.band,
                                         smoothing=smoothing)
-            constraints.append(g)
-            labels.append(f"{c.scenario}.{c.signal}.{c.metric}")
+            constraints.append(g)  # an envelope's g has an entry per bounded sample
+            labels.extend([f"{c.scenario}.{c.signal}.{c.metric}"] * g.numel())
     return SmoothProblem(z, free, ca.MX(cost), ca.vertcat(*constraints), tuple(labels))
 
 
@@ -197,7 +198,7 @@ def _signal(problem: Problem, ch: Channel, index: int,
     r = np.zeros(tau.size) if ch.reference is None else \
         problem.schedule.references[window, index, ch.reference]
     return tau, {"y": Y[ch.column, window], "r": ca.DM(r).T, "scale": ch.scale,
-                 "target": ch.target}
+                 "target": ch.target, "envelope": ch.envelope}
 
 
 class Polisher:

@@ -13,6 +13,7 @@ from tuner.model.plant import make_plant
 from tuner.model.signals import DISTURBANCE, MEASUREMENT, Signal, noise, noise_generator, sample
 from tuner.model.space import Parameter, Space
 from tuner.model.uncertainty import TUNING
+from tuner.objectives.metrics import METRICS
 from tuner.objectives.specs import Constraint
 from tuner.plants.contract import output_names
 from tuner.problem.problem import NominalLoss, Objective, Problem, RobustLoss, StabilityScreen
@@ -69,7 +70,8 @@ def build(spec: Spec) -> Problem:
     measured = np.array([output_names(plant).index(l.measure) for l in cs.loops])
     schedule = Schedule(t, refs, dist, np.zeros(0, dtype=int),
                         measurement_noise(spec, output_names(plant), n + 1))
-    constraints = tuple(Constraint(sc.name, ch.signal, metric, bound)
+    constraints = tuple(Constraint(sc.name, ch.signal, metric, bound,
+                                   ch.envelope.size if METRICS[metric].envelope else None)
                         for sc in spec.scenarios for ch in sc.channels
                         for metric, bound in ch.bounds.items())
     variants = {}

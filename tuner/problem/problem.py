@@ -228,7 +228,8 @@ class Problem:
                 begin = min(int(round(start / dt)), end - 2)
                 channels[(sc.name, signal)] = Channel(
                     sc.name, signal, rows, output_names(self.plant).index(signal), "response",
-                    ref, slice(begin, end), scale, band, target=target)
+                    ref, slice(begin, end), scale, band, target=target,
+                    envelope=ch.envelope if ch else None)
         return channels, scenarios
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Literal, Mapping, Union
 
 from tuner.model.evaluation import ConstraintResult, Evaluation
+from tuner.objectives.envelope import Envelope
 from tuner.records.folder import plain
 
 __all__ = ["Json", "SignalLayout", "ScenarioLayout", "SearchRange", "RecordedController",
@@ -57,6 +58,10 @@ class SignalLayout:
         A response's settling band, a fraction of the move.
     reference
         The trace column of the response's reference (``<signal>_ref``), None without one.
+    envelope
+        A response's envelope (its times from ``window_start``), None without one; in the
+        JSON ``{"upper": [[t, v], ...], "lower": [...], "size": s}``, absent in records
+        written before envelopes were kept.
     """
 
     signal: str
@@ -68,6 +73,7 @@ class SignalLayout:
     scale: float | None = None
     band: float | None = None
     reference: str | None = None
+    envelope: Envelope | None = None
 
     def to_json(self) -> dict[str, Json]:
         out: dict[str, Json] = {"signal": self.signal, "kind": self.kind, "unit": self.unit,
@@ -77,6 +83,10 @@ class SignalLayout:
         else:
             out.update(window_start=self.window_start, scale=self.scale, band=self.band,
                        reference=self.reference)
+            if self.envelope is not None:
+                e = self.envelope
+                out["envelope"] = {"upper": [list(p) for p in e.upper],
+                                   "lower": [list(p) for p in e.lower], "size": e.size}
         return out
 
     @classmethod
@@ -88,9 +98,14 @@ class SignalLayout:
             return cls(kind="input", limits=(-math.inf if low is None else float(low),
                                              math.inf if high is None else float(high)),
                        **common)
+        e = data.get("envelope")
+        envelope = None if e is None else Envelope(
+            *(tuple((float(t), float(v)) for t, v in e[side]) for side in ("upper", "lower")),
+            float(e["size"]))
         return cls(kind="response", window_start=float(data["window_start"]),
                    scale=None if data["scale"] is None else float(data["scale"]),
-                   band=float(data["band"]), reference=data["reference"], **common)
+                   band=float(data["band"]), reference=data["reference"], envelope=envelope,
+                   **common)
 
 
 @dataclass(frozen=True)

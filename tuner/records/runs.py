@@ -18,6 +18,7 @@ from typing import Any, Callable, Union
 import numpy as np
 
 from tuner.errors import SpecError
+from tuner.objectives.envelope import Envelope
 from tuner.records.folder import read_journal
 from tuner.records.run_summary import RecordedController, RunSummary, ScenarioLayout
 from tuner.spec.safe_yaml import parse
@@ -319,10 +320,22 @@ _VARIABLE = _Where({"shape": _OneOf(tuple(_SET_PARAMETERS)),
                    _sets_agree, "the shape's parameters for every label")
 _FUZZY = _Where({"variables": {"e": _VARIABLE, "de": _VARIABLE, "out": _VARIABLE},
                  "rules": [[int]]}, _rules_agree, "a rule (or -1) per set of e and de")
+def _envelope_holds(e: dict[str, Any]) -> bool:
+    """Whether recorded envelope sides and size make an `Envelope`."""
+    try:
+        Envelope(tuple(map(tuple, e["upper"])), tuple(map(tuple, e["lower"])), e["size"])
+    except ValueError:
+        return False
+    return True
+
+
+_ENVELOPE = _Where({"upper": [(float, float)], "lower": [(float, float)], "size": float},
+                   _envelope_holds, "an envelope: sides of two or more points in time order, "
+                                    "lower below upper, a positive size")
 _SIGNAL = {"signal": str, "unit": _Optional(_Nullable(str)), "bounds": _Map(float)}
 _CHANNEL = _ByKey("kind", {
     "response": {**_SIGNAL, "window_start": float, "scale": _Nullable(float), "band": float,
-                 "reference": _Nullable(str)},
+                 "reference": _Nullable(str), "envelope": _Optional(_ENVELOPE)},
     "input": {**_SIGNAL, "limits": (_Nullable(float), _Nullable(float))}})
 _CONTROLLER = {"label": str, "feasible": bool, "loss": _Nullable(float),
                "cost": _Optional(_Nullable(float)), "fell": _Optional(bool),

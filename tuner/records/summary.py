@@ -4,7 +4,7 @@
 
 - ``scenarios``: per scenario its name, duration (s) and every signal the metrics
   read (``kind`` response or input, its unit, the window start in s, scale, band,
-  input limits, the trace column of its reference, and its bounds);
+  input limits, the trace column of its reference, its bounds and its envelope);
 - per controller: its trace files, its search ranges and, for fuzzy loops, every
   set's shape parameters and the rule table;
 - ``search_start``: the fuzzy loops where the search began (a tuning run only);
@@ -108,7 +108,7 @@ def _layout(problem: Problem) -> tuple[ScenarioLayout, ...]:
                              else f"{problem.controller.measured[ch.reference]}_ref")
                 signals.append(SignalLayout(kind="response", window_start=ch.window.start * dt,
                                             scale=ch.scale, band=ch.band, reference=reference,
-                                            **common))
+                                            envelope=ch.envelope, **common))
         out.append(ScenarioLayout(sc.name, sc.duration, tuple(signals)))
     return tuple(out)
 

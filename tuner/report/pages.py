@@ -14,7 +14,9 @@ import functools
 import math
 from pathlib import Path
 
-from tuner.objectives.metrics import METRICS, reported
+import numpy as np
+
+from tuner.objectives.metrics import METRICS
 from tuner.report import plots
 from tuner.report.document import (Block, Bullets, Details, Figure, Heading, Paragraph, Table, flat,
                                    literal, markdown)
@@ -22,7 +24,7 @@ from tuner.errors import SpecError
 from tuner.records.filenames import file_stems
 from tuner.report.html import html_page
 from tuner.records.folder import write_bytes, write_text
-from tuner.records.run_summary import BaselineEntry, ScenarioLayout, SearchRange
+from tuner.records.run_summary import BaselineEntry, ScenarioLayout, SearchRange, SignalLayout
 from tuner.records.runs import Comparison, ControllerRecord, RunRecord, compare_runs
 
 __all__ = ["report_blocks", "write_report", "write_document", "format_value", "percent"]
@@ -173,7 +175,8 @@ _RESPONSES_CAPTION = ("Responses and inputs. Black dashed: reference; green band
                       "band (green dotted: the settling-time bound, when it falls within the "
                       "scenario); red dotted: overshoot limit and input limits; grey dotted: "
                       "10 % and 90 % of the move, dots: where each controller reaches them "
-                      "(rise time); ×: a fall.")
+                      "(rise time); purple: the envelope's sides and the region it allows; "
+                      "×: a fall.")
 
 
 def _scenario_stems(comparison: Comparison) -> list[str]:
@@ -302,8 +305,8 @@ def _scenario_tables(sc: ScenarioLayout, controllers: tuple[ControllerRecord, ..
     rows: list[tuple[str, ...]] = []
     for channel in sc.signals:
         signal = channel.signal
-        metrics = [m for m in reported()
-                   if (METRICS[m].kind == "input") == (channel.kind == "input")
+        metrics = [m for m, info in METRICS.items() if (info.reported or m in channel.bounds)
+                   and (info.kind == "input") == (channel.kind == "input")
                    and any((sc.name, signal, m) in c.metrics for c in controllers)]
         if not metrics:
             continue
@@ -338,9 +341,22 @@ def _cell(c: ControllerRecord, scenario: str, signal: str, metric: str,
     return text
 
 
+def _worst_at(c: ControllerRecord, scenario: str, ch: SignalLayout) -> str:
+    """`` at <t> s``: where a standing controller's response comes nearest to leaving its
+    envelope, or leaves it furthest (the envelope metric's sample); else nothing."""
+    trace = c.traces[scenario]
+    if ch.envelope is None or c.failed_at(scenario) is not None:
+        return ""
+    window = trace["t"] >= ch.window_start - 1e-9
+    t = trace["t"][window]
+    excess = ch.envelope.excess(t - ch.window_start, trace[ch.signal][window][None, :])[0]
+    return f" at {t[np.argmax(excess)]:.3g} s" if np.isfinite(excess).any() else ""
+
+
 def _constraints_table(comparison: Comparison) -> list[Block]:
     rows = tuple((literal(f"{sc.name}.{ch.signal}.{metric}"), f"≤ {bound:g}",
                   *(_cell(c, sc.name, ch.signal, metric, bound, margin=True)
+                    + (_worst_at(c, sc.name, ch) if METRICS[metric].envelope else "")
                     for c in comparison.controllers))
                  for sc in comparison.scenarios for ch in sc.signals
                  for metric, bound in ch.bounds.items())
@@ -348,7 +364,10 @@ def _constraints_table(comparison: Comparison) -> list[Block]:
         return []
     return [Heading(2, "Constraints"),
             Paragraph("Each constraint's value, whether it is met, and its margin (bound "
-                      "minus value, in the metric's unit; negative: violated)."),
+                      "minus value, in the metric's unit; negative: violated)"
+                      + ("; for an envelope, the time of its largest excess."
+                         if any(ch.envelope for sc in comparison.scenarios for ch in sc.signals)
+                         else ".")),
             Table(("Constraint", "Bound", *(literal(c.label) for c in comparison.controllers)),
                   rows)]
 

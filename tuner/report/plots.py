@@ -30,6 +30,7 @@ __all__ = ["png", "colour", "drawn_signals", "responses", "convergence", "member
 _DPI = 100
 _START_COLOUR = "0.45"  # the search's start, when no controller has its sets
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.2}
+_ENVELOPE_COLOUR = "tab:purple"
 _RISE_LEVELS = (0.1, 0.9)  # fractions of the move marked for the rise time
 #: Okabe and Ito's colour-blind-safe palette, without its black (the references) and
 #: its yellow (faint on white).
@@ -121,7 +122,8 @@ def responses(comparison: Comparison, index: int, summary: bool = False) -> MplF
     Responses carry their reference and the spec of the last controller's move
     (overshoot limit; settling band, with the settling-time bound as a vertical
     line when it falls within the scenario; 10 % and 90 % levels with each
-    controller's crossings); inputs carry their limits. A controller that falls is
+    controller's crossings; the envelope's sides, and the region between them
+    shaded, to the axes' edge where one side is absent); inputs carry their limits. A controller that falls is
     drawn up to its fall, marked ×. A signal without bounds that stays at 0 for
     every controller is left out.
     """
@@ -158,6 +160,8 @@ def responses(comparison: Comparison, index: int, summary: bool = False) -> MplF
         extra = (_limits(ax, ch) if ch.kind == "input"
                  else _response_spec(ax, ch, last, sc.duration))
         _frame(ax, standing + extra)
+        if ch.kind == "response" and ch.envelope is not None:
+            _shade_envelope(ax, ch, last["t"])
         unit = f" ({ch.unit})" if ch.unit else ""
         ax.set_ylabel(_text(ch.signal + unit), fontsize=9 if summary else None)
         ax.grid(True, alpha=0.3)
@@ -212,7 +216,26 @@ def _response_spec(ax: Any, ch: SignalLayout, trace: dict[str, np.ndarray],
     if move != 0:
         for level in _RISE_LEVELS:
             ax.axhline(y0 + level * move, color="0.6", linestyle=":", linewidth=0.8)
+    if ch.envelope is not None:
+        for points in (ch.envelope.upper, ch.envelope.lower):
+            if points:
+                times, values = np.array(points).T
+                ax.plot(start + times, values, color=_ENVELOPE_COLOUR, linewidth=1.0)
+                drawn.append(values)
     return drawn
+
+
+def _shade_envelope(ax: Any, ch: SignalLayout, t: np.ndarray) -> None:
+    """Shade the region an envelope allows at the times ``t`` (s) it bounds: between its
+    sides, to the axes' edge where one is absent (so it is drawn after `_frame`)."""
+    start = ch.window_start
+    upper, lower = ch.envelope.limits(t - start)
+    bottom, top = ax.get_ylim()
+    bounded = (t >= start) & (np.isfinite(upper) | np.isfinite(lower))
+    ax.fill_between(t, np.where(np.isfinite(lower), lower, bottom),
+                    np.where(np.isfinite(upper), upper, top), where=bounded,
+                    color=_ENVELOPE_COLOUR, alpha=0.12, linewidth=0, label="envelope")
+    ax.set_ylim(bottom, top)
 
 
 def _move(ch: SignalLayout, trace: dict[str, np.ndarray]) -> tuple[np.ndarray, float, float]:

@@ -24,6 +24,7 @@ from tuner.controllers.fuzzy.loop import FuzzyStructure
 from tuner.controllers.pid import TERMS
 from tuner.errors import SpecError, listed, shown
 from tuner.spec.settings import ExecutorSpec
+from tuner.objectives.envelope import Envelope
 from tuner.objectives.metrics import METRICS
 from tuner.model.plant import PlantSpec
 from tuner.plants.contract import Plant, initial_output, output_names
@@ -472,6 +473,7 @@ def _channel(signal: str, model: schema.Base, order: tuple[str, ...], path: str,
         raise SpecError(child_path(path, "target"),
                         "an input has no target; it applies to a response")
     bounds = {}
+    envelope = None
     for key in order:
         if key not in METRICS:
             continue
@@ -479,7 +481,9 @@ def _channel(signal: str, model: schema.Base, order: tuple[str, ...], path: str,
             raise SpecError(child_path(path, key), f"metric {key!r} does not apply to "
                             + ("an input" if is_input else "a response"))
         bound = getattr(model, key)
-        if bound is None:
+        if METRICS[key].envelope:
+            envelope, bound = _envelope(bound, model.scale, child_path(path, key)), 0.0
+        elif bound is None:
             raise SpecError(child_path(path, key), "expected a number, got nothing")
         bounds[key] = bound
     if model.scale is None and not is_input and any(METRICS[k].relative for k in bounds):
@@ -491,7 +495,18 @@ def _channel(signal: str, model: schema.Base, order: tuple[str, ...], path: str,
         if move == 0.0:
             raise SpecError(path, "the signal neither steps nor starts off its reference: "
                                   "give 'scale' (signal units) for its relative metrics")
-    return ChannelSpec(signal, bounds, model.scale, model.band, model.target)
+    return ChannelSpec(signal, bounds, model.scale, model.band, model.target, envelope)
+
+
+def _envelope(model: schema.EnvelopeModel | None, scale: float | None, path: str) -> Envelope:
+    """A channel's envelope, its excess measured in ``scale`` (signal units) if given."""
+    if model is None:
+        raise SpecError(path, "expected a table of 'upper', 'lower' or both, got nothing")
+    sides = [tuple((t, v) for t, v in points or ()) for points in (model.upper, model.lower)]
+    try:
+        return Envelope.for_signal(sides[0], sides[1], scale)
+    except ValueError as exc:
+        raise SpecError(path, str(exc)) from None
 
 
 def _check_step(dt: float, plant: Plant, scenarios: tuple[ScenarioSpec, ...]) -> None:

@@ -579,14 +579,40 @@ class _ChannelBase(Base):
     """What the signal settles to: its reference, or its own final value."""
 
 
+#: One side of an envelope: ``[time, value]`` points, s and signal units.
+EnvelopeSide = Annotated[list[Annotated[list[Number], Field(min_length=2, max_length=2)]],
+                         Field(min_length=2, max_length=1000)]
+
+
+class EnvelopeModel(Base):
+    """Piecewise-linear bounds of a response in time: each side ``[time, value]`` points,
+    times in s from the start of the metrics window (the reference's move), values in
+    signal units; times never decrease (a repeated time is a vertical step, where the
+    tighter value applies) and a side bounds nothing outside its times."""
+
+    upper: EnvelopeSide | None = None
+    """The upper bound's points (absent: no upper bound)."""
+    lower: EnvelopeSide | None = None
+    """The lower bound's points (absent: no lower bound)."""
+
+
+def _bound_field(name: str) -> tuple[Any, Any]:
+    """A channel's key for metric ``name``: a number, or for the envelope its bounds."""
+    info = METRICS[name]
+    if info.envelope:
+        return (Optional[EnvelopeModel],
+                Field(None, description=f"The signal's envelope, met where ``{name}`` "
+                                        f"<= 0: {info.description} ({info.unit})."))
+    return (Optional[Number], Field(None, description=f"Upper bound on ``{name}``: "
+                                                      f"{info.description} ({info.unit})."))
+
+
 #: One signal's constraints ``metric <= bound`` (one optional key per metric).
 Channel = create_model(
     "Channel", __base__=_ChannelBase,
     __doc__="Constraints ``metric <= bound`` on one signal, with its scale (signal units), "
             "the settling band (a fraction of the scale) and what the signal settles to.",
-    **{name: (Optional[Number], Field(None, description=f"Upper bound on ``{name}``: "
-                                                        f"{info.description} ({info.unit})."))
-       for name, info in METRICS.items()})
+    **{name: _bound_field(name) for name in METRICS})
 
 
 class ScenarioModel(Base):
@@ -611,8 +637,9 @@ class ScenarioModel(Base):
 class CostModel(Base):
     """``weight * metric(signal)``, summed over the named scenario (absent: every one)."""
 
-    metric: Literal[tuple(METRICS)]  # type: ignore[valid-type]
-    """The metric (``tuner list``)."""
+    metric: Literal[tuple(n for n, i in METRICS.items()  # type: ignore[valid-type]
+                          if not i.envelope)]
+    """The metric (``tuner list``; an envelope is a constraint, no cost)."""
     signal: Name
     """The output or input it is measured on."""
     weight: NonNegative = 1.0
