@@ -28,8 +28,17 @@ from tuner.cli import main
 from tuner.errors import SpecError
 from tuner.objectives import metrics as m
 from tuner.objectives import smooth
+from tuner.objectives.envelope import Envelope
 
 T_STEP = np.linspace(0.0, 60.0, 6001)
+#: The envelope the envelope metric is called with where every metric is (its own
+#: oracles are in tests/test_envelope.py).
+ENVELOPE = Envelope(upper=((0.0, 1.1), (60.0, 1.1)), lower=((5.0, 0.9), (60.0, 0.9)))
+
+
+def _keywords(info: m.MetricInfo) -> dict[str, Envelope]:
+    """The further keywords ``info`` takes: the envelope, for the envelope metric."""
+    return {"envelope": ENVELOPE} if info.envelope else {}
 
 SYSTEMS = {
     "zeta0.2": control.tf([1.0], [1.0, 0.4, 1.0]),
@@ -185,8 +194,9 @@ def test_batched_equals_row_by_row(steps: np.ndarray) -> None:
     for name, info in m.METRICS.items():
         if info.kind != "response":
             continue
-        batched = info.function(T_STEP, y, r)
-        single = np.concatenate([info.function(T_STEP, y[i : i + 1], r[i : i + 1]) for i in range(len(y))])
+        batched = info.function(T_STEP, y, r, **_keywords(info))
+        single = np.concatenate([info.function(T_STEP, y[i : i + 1], r[i : i + 1], **_keywords(info))
+                                 for i in range(len(y))])
         assert batched.shape == (len(y),) and batched.dtype == np.float64, name
         np.testing.assert_array_equal(batched, single, err_msg=name)
     # Mirror symmetry: a negative step of 2 has the same relative metrics as a unit step.
@@ -249,7 +259,7 @@ def test_saturation_time() -> None:
 def _call(info: m.MetricInfo, t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Evaluate a registered metric on ``y`` (as output with r = 1, or as input in [0, 1])."""
     if info.kind == "response":
-        return info.function(t, y, np.ones_like(y))
+        return info.function(t, y, np.ones_like(y), **_keywords(info))
     return info.function(t, y, low=0.0, high=1.0)
 
 
@@ -271,7 +281,8 @@ def test_non_finite_rows_do_not_raise(steps: np.ndarray) -> None:
 
 def test_registry() -> None:
     response = {
-        "rise_time", "settling_time", "overshoot", "peak_error", "steady_state_error", "iae", "ise", "itae"
+        "rise_time", "settling_time", "overshoot", "peak_error", "steady_state_error", "iae", "ise", "itae",
+        "envelope"
     }
     inputs = {"effort", "peak_abs", "saturation_time"}
     assert set(m.METRICS) == response | inputs
@@ -297,7 +308,8 @@ def test_relative_metrics_are_the_scale_free_ones(steps: np.ndarray) -> None:
         if info.kind != "response":
             assert not info.relative, name
             continue
-        same = np.array_equal(info.function(T_STEP, 4 * y, 4 * r), info.function(T_STEP, y, r))
+        same = np.array_equal(info.function(T_STEP, 4 * y, 4 * r, **_keywords(info)),
+                              info.function(T_STEP, y, r, **_keywords(info)))
         assert same == info.relative, name
     assert {n for n, i in m.METRICS.items() if i.relative} == {
         "rise_time", "settling_time", "overshoot", "steady_state_error"}
@@ -323,13 +335,14 @@ def test_each_smooth_value_tracks_its_own_exact_metric(steps: np.ndarray) -> Non
     y = steps[0]
     v = 1.5 * np.sin(T_STEP)
     u = np.clip(v, -1.0, 1.0)
-    exact = {name: float(info.function(T_STEP, y[None], np.ones((1, y.size)))[0])
+    exact = {name: float(info.function(T_STEP, y[None], np.ones((1, y.size)),
+                                       **_keywords(info))[0])
              if info.kind == "response" else
              float(info.function(T_STEP, u[None], low=-1.0, high=1.0)[0])
              for name, info in m.METRICS.items()}
     for name, info in m.METRICS.items():
         if info.smooth is None:
-            assert name in ("rise_time", "settling_time")
+            assert name in ("rise_time", "settling_time", "envelope")
             assert info.smooth_constraint is not None, name
             continue
         got = _smooth(info, T_STEP, y, u, v, sharp)
@@ -338,7 +351,7 @@ def test_each_smooth_value_tracks_its_own_exact_metric(steps: np.ndarray) -> Non
         nearest = min(kin, key=lambda other: abs(exact[other] - got))
         assert nearest == name and got == pytest.approx(exact[name], rel=1e-2, abs=0.02), name
     assert m.with_smooth_value() == tuple(n for n in m.METRICS
-                                          if n not in ("rise_time", "settling_time"))
+                                          if n not in ("rise_time", "settling_time", "envelope"))
 
 
 # ------------------------------------------------------ adding a metric (docs/design.md)
