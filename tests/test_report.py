@@ -323,12 +323,12 @@ def test_the_robustness_report_sets_names_and_labels_literally() -> None:
     from types import SimpleNamespace
 
     from tuner.commands.robust import RobustResult, _blocks
-    from tuner.objectives.specs import Assessment
+    from tuner.objectives.specs import Assessment, Constraint
     from tuner.report.document import markdown
     from tuner.report.html import html_page
 
     name, label, parameter = "**spec**", "`tuned` *x*", "m_*p*"
-    constraint = SimpleNamespace(scenario="s*1*", signal="y", metric="overshoot", bound=5.0)
+    constraint = Constraint(scenario="s*1*", signal="y", metric="overshoot", bound=5.0)
     assessment = SimpleNamespace(feasible=np.array([True, False]), fell=np.array([False, True]),
                                  passed=np.array([[True], [False]]),
                                  values=np.array([[1.0], [9.0]]), constraints=[constraint])
