@@ -114,8 +114,8 @@ def test_shoulders_reach_beyond_the_range(flc):
     text = write_fis(problem.controller.loops[0], values, "position")
     bound = 1.0 / values["position.ge"]
     foot = SHOULDER_FOOT * bound
-    assert f"MF1='NB':'trapmf',[{-foot!r} {-foot!r} " in text
-    assert f" {foot!r} {foot!r}]" in text
+    assert f"MF1='NB':'trapmf',[{-2 * foot!r} {-foot!r} " in text
+    assert f" {foot!r} {2 * foot!r}]" in text
     assert "Name='e'" in text and "Name='de'" in text and "Name='u'" in text
     rules = text.split("[Rules]\n")[1].strip().splitlines()
     assert f"NumRules={len(rules)}" in text

@@ -10,12 +10,17 @@ out and listed by ``fis_notes``: the PD+I integral term, the PI accumulation, th
 output limits, the rate's sample time and tuner's clipping of the inputs to their
 ranges.
 
-End sets are shoulders: a triangle or trapezoid shoulder is a ``trapmf`` with its
-outer feet at ``SHOULDER_FOOT`` times the range end (``[lo lo b c]``, ``[a b hi hi]``),
-a Gaussian shoulder a ``gauss2mf`` with its flat side reaching there. MATLAB and
-fuzzylite do not clip inputs to the range, so up to that distance they agree with
-tuner's clipping; beyond it no set fires (MATLAB then returns the middle of the
-output range, fuzzylite NaN).
+End sets are shoulders, written in the strictest form the engines accept (GNU
+Octave's fuzzy-logic-toolkit needs ``a < b <= c < d`` in a ``trapmf`` and
+``a < b < c`` in a ``trimf``): a triangle or trapezoid shoulder is a ``trapmf``
+whose flat top reaches ``SHOULDER_FOOT`` times the range end and whose outer foot
+lies twice as far (``[-2F -F b c]``, ``[a b F 2F]`` with ``F = SHOULDER_FOOT * hi``),
+a Gaussian shoulder a ``gauss2mf`` with its flat side reaching ``F``. Inside the
+range every membership is the same as tuner's. MATLAB, fuzzylite and Octave do not
+clip inputs to the range, so up to ``F`` they agree with tuner's clipping; beyond
+``2F`` no set fires (MATLAB then returns the middle of the output range, fuzzylite
+NaN). On reading, a ``trapmf`` whose top reaches a range end (``b <= lo`` or
+``c >= hi``) is a shoulder, wherever its outer foot lies.
 
 Mamdani systems write AndMethod min|prod, OrMethod max, ImpMethod min|prod,
 AggMethod max and DefuzzMethod centroid|bisector|mom; zero-order Sugeno systems
@@ -36,7 +41,7 @@ from tuner.controllers.fuzzy.loop import VARIABLES, FuzzyLoop
 
 __all__ = ["SHOULDER_FOOT", "FisController", "write_fis", "read_fis", "fis_notes"]
 
-#: Shoulder feet sit at this multiple of the range end (beyond the range).
+#: Shoulders stay flat up to this multiple of the range end (their outer feet at twice it).
 SHOULDER_FOOT = 1000.0
 
 _AND = {"min": "min", "product": "prod"}
@@ -52,6 +57,7 @@ class _Variable:
     range: tuple[float, float]
     mfs: tuple[tuple[str, str, tuple[float, ...]], ...]  # (label, type, params)
     lines: tuple[int, ...] = field(default=(), compare=False)  # MF line numbers
+    range_line: int = field(default=0, compare=False)
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,10 @@ class _Fis:
     inputs: tuple[_Variable, _Variable]
     output: _Variable
     rules: tuple[tuple[int, int, int], ...]  # 1-based (input 1 MF, input 2 MF, output MF)
+    #: Line numbers of the methods (as ``methods``), the [Rules] header and each rule.
+    method_lines: tuple[int, int, int, int, int] = field(default=(0,) * 5, compare=False)
+    rules_line: int = field(default=0, compare=False)
+    rule_lines: tuple[int, ...] = field(default=(), compare=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +100,8 @@ class FisController:
         file cannot tell a negative ``gu`` from mirrored sets).
     labels
         MF names of e, de and the output, in file order.
+    lines
+        The file's line number of each of those MFs.
     """
 
     name: str
@@ -100,6 +112,7 @@ class FisController:
     gde: float
     gu: float
     labels: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+    lines: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]
     _fis: _Fis = field(repr=False)
 
     def evaluate(self, e: np.ndarray, de: np.ndarray) -> np.ndarray:
@@ -231,9 +244,9 @@ def _encode(partition: Partition, centres: np.ndarray, spread: float, bound: flo
             if shape == "triangle":
                 q = [q[0], q[1], q[1], q[2]]
             if lo:
-                q[0] = q[1] = -foot
+                q[0], q[1] = -2.0 * foot, -foot
             if hi:
-                q[2] = q[3] = foot
+                q[2], q[3] = foot, 2.0 * foot
             if shape == "triangle" and not (lo or hi):
                 mf = ("trimf", (q[0], q[1], q[3]))
             else:
@@ -269,8 +282,9 @@ def fis_notes(loop: FuzzyLoop) -> tuple[str, ...]:
     """What of the loop its ``.fis`` file does not hold, one sentence each."""
     notes = ["de is the error's rate (e_k - e_{k-1}) / dt with dt = "
              f"{loop.dt!r} s, computed outside the FIS",
-             "tuner clips e and de to the FIS ranges; MATLAB and fuzzylite do not, and "
-             f"beyond {SHOULDER_FOOT!r} times a range end no set fires",
+             "tuner clips e and de to the FIS ranges; MATLAB, fuzzylite and Octave do not: "
+             f"up to {SHOULDER_FOOT!r} times a range end the shoulders still agree, beyond "
+             f"{2 * SHOULDER_FOOT!r} times it no set fires",
              f"the loop clamps its output to {list(loop.output_limits)} outside the FIS"]
     if loop.mode == "pd+i":
         notes.append("mode pd+i: the integral term gi * integral(e dt), with clamping "
@@ -295,6 +309,7 @@ _SECTION = re.compile(r"^\[(\w+)\]$")
 _KEY = re.compile(r"^(\w+)\s*=\s*(.*)$")
 _MF = re.compile(r"^'([^']*)'\s*:\s*'([^']*)'\s*,\s*\[([^\]]*)\]$")
 _RULE = re.compile(r"^([^,]*),([^(]*)\(([^)]*)\)\s*:\s*(\S+)$")
+_METHOD_KEYS = ("AndMethod", "OrMethod", "ImpMethod", "AggMethod", "DefuzzMethod")
 _MF_PARAMS = {"trimf": 3, "trapmf": 4, "gaussmf": 2, "gauss2mf": 4, "constant": 1}
 
 
@@ -321,25 +336,23 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
     fis = _parse(text)
     kind = fis.kind
     and_m, or_m, imp, agg, defuzz = fis.methods
-    if and_m not in _METHODS:
-        raise ValueError(f"AndMethod {and_m!r} is not supported (min or prod)")
+    supported = {"AndMethod": ("min", "prod"), "OrMethod": ("max", "probor")}  # no OR rules
     if kind == "mamdani":
-        if imp not in _METHODS:
-            raise ValueError(f"ImpMethod {imp!r} is not supported (min or prod)")
-        if agg != "max":
-            raise ValueError(f"AggMethod {agg!r} is not supported (max)")
-        if defuzz not in ("centroid", "bisector", "mom"):
-            raise ValueError(f"DefuzzMethod {defuzz!r} is not supported "
-                             "(centroid, bisector or mom)")
-    elif defuzz != "wtaver":
-        raise ValueError(f"DefuzzMethod {defuzz!r} is not supported for sugeno (wtaver)")
+        supported.update(ImpMethod=("min", "prod"), AggMethod=("max",),
+                         DefuzzMethod=("centroid", "bisector", "mom"))
+    else:
+        supported.update(ImpMethod=("prod",), AggMethod=("sum",), DefuzzMethod=("wtaver",))
+    for key, value, number in zip(_METHOD_KEYS, fis.methods, fis.method_lines):
+        if value not in supported[key]:
+            raise ValueError(f"line {number}: {key} {value!r} is not supported for {kind} "
+                             f"({' or '.join(supported[key])})")
     bounds = []
     partitions = []
     for k, var in enumerate(fis.inputs + (fis.output,)):
         where = f"input {k + 1}" if k < 2 else "output"
         lo, hi = var.range
         if not (np.isfinite(hi) and hi > 0 and lo == -hi):
-            raise ValueError(f"{where} {var.name!r}: range [{_number(lo)} {_number(hi)}] is "
+            raise ValueError(f"line {var.range_line}: {where} {var.name!r}: range [{_number(lo)} {_number(hi)}] is "
                              "not symmetric about 0; tuner needs [-a, a] with a > 0")
         bounds.append(hi)
         if k == 2 and kind == "sugeno":
@@ -352,9 +365,9 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
             partitions.append(_partition(var, hi, where))
     first, second, output = partitions
     rules = np.full((first.size, second.size), -1, dtype=int)
-    for i, j, k in fis.rules:
+    for (i, j, k), number in zip(fis.rules, fis.rule_lines):
         if rules[i - 1, j - 1] >= 0:
-            raise ValueError(f"two rules for e is {first.labels[i - 1]!r} and de is "
+            raise ValueError(f"line {number}: two rules for e is {first.labels[i - 1]!r} and de is "
                              f"{second.labels[j - 1]!r}; tuner's table holds one")
         rules[i - 1, j - 1] = k - 1
     system = FuzzySystem(kind, first, second, output, and_method=_METHODS[and_m],
@@ -365,8 +378,9 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
     if kind == "sugeno":
         singletons = np.array([m[2][0] / bounds[2] for m in fis.output.mfs])
     labels = (first.labels, second.labels, output.labels)
+    lines = (fis.inputs[0].lines, fis.inputs[1].lines, fis.output.lines)
     return FisController(fis.name, system, rules, singletons, 1.0 / bounds[0],
-                         1.0 / bounds[1], bounds[2], labels, fis)
+                         1.0 / bounds[1], bounds[2], labels, lines, fis)
 
 
 def _partition(var: _Variable, bound: float, where: str) -> Partition:
@@ -381,7 +395,7 @@ def _partition(var: _Variable, bound: float, where: str) -> Partition:
             sets.append(("triangle", (a, b, c), a == b and a <= lo, b == c and c >= hi))
         elif kind == "trapmf":
             a, b, c, d = p
-            left, right = a == b and a <= lo, c == d and d >= hi
+            left, right = b <= lo, c >= hi
             if left != right:  # a triangle shoulder: [lo lo b c] or [a b hi hi]
                 sets.append(("triangle?", (a, c, d) if left else (a, b, c), left, right))
             else:
@@ -415,8 +429,9 @@ def _partition(var: _Variable, bound: float, where: str) -> Partition:
         shape = "gaussian"
         params = [s[1] for s in sets]
     else:
-        raise ValueError(f"{where} {var.name!r}: mixes MF types {', '.join(sorted(kinds))}; "
-                         "a tuner partition has one shape")
+        odd = next(n for (_, t, _), n in zip(var.mfs, var.lines) if t != var.mfs[0][1])
+        raise ValueError(f"line {odd}: {where} {var.name!r}: mixes MF types "
+                         f"{', '.join(sorted(kinds))}; a tuner partition has one shape")
     rows = tuple(tuple(v / bound for v in row) for row in zip(*params))
     return Partition.explicit(shape, labels, rows, [s[2] for s in sets], [s[3] for s in sets])
 
@@ -425,6 +440,7 @@ def _parse(text: str) -> _Fis:
     """The sections of ``.fis`` text; checks structure, not tuner's support."""
     sections: dict[str, dict[str, tuple[str, int]]] = {}
     rules: list[tuple[str, int]] = []
+    headers: dict[str, int] = {}  # section -> line of its header
     current = None
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
@@ -436,6 +452,7 @@ def _parse(text: str) -> _Fis:
             if current in sections:
                 raise ValueError(f"line {number}: section [{current}] appears twice")
             sections[current] = {}
+            headers[current] = number
             continue
         if current is None:
             raise ValueError(f"line {number}: expected a [System] section first")
@@ -450,22 +467,24 @@ def _parse(text: str) -> _Fis:
         sections[current][key.group(1)] = (key.group(2).strip(), number)
     for title in ("System", "Input1", "Input2", "Output1", "Rules"):
         if title not in sections:
-            raise ValueError(f"no [{title}] section")
+            raise ValueError(f"line {len(text.splitlines())}: the file ends without a "
+                             f"[{title}] section")
     system = sections["System"]
     for key, expected in (("NumInputs", 2), ("NumOutputs", 1)):
-        value, number = _get(system, key, "System")
+        value, number = _get(system, key, "System", headers["System"])
         if _integer(value, number) != expected:
             raise ValueError(f"line {number}: {key}={value}; tuner's FLCs have two inputs "
                              "(e, de) and one output")
     extra = [t for t in sections if t.startswith(("Input", "Output"))
              and t not in ("Input1", "Input2", "Output1")]
     if extra:
-        raise ValueError(f"section [{extra[0]}]: tuner's FLCs have two inputs and one output")
-    kind = _string(*_get(system, "Type", "System")).lower()
+        raise ValueError(f"line {headers[extra[0]]}: section [{extra[0]}]: tuner's FLCs have "
+                         "two inputs and one output")
+    kind = _string(*_get(system, "Type", "System", headers["System"])).lower()
     if kind not in ("mamdani", "sugeno"):
         raise ValueError(f"line {system['Type'][1]}: Type {kind!r} is not supported "
                          "(mamdani or sugeno)")
-    name = _string(*_get(system, "Name", "System"))
+    name = _string(*_get(system, "Name", "System", headers["System"]))
     version = system.get("Version", ("2.0", 0))[0]
     defaults = {"AndMethod": "min", "OrMethod": "max",
                 "ImpMethod": "prod" if kind == "sugeno" else "min",
@@ -473,7 +492,8 @@ def _parse(text: str) -> _Fis:
                 "DefuzzMethod": "wtaver" if kind == "sugeno" else "centroid"}
     methods = tuple(_string(*system[key]) if key in system else value
                     for key, value in defaults.items())
-    variables = [_variable(sections[t], t) for t in ("Input1", "Input2", "Output1")]
+    method_lines = tuple(system.get(key, ("", headers["System"]))[1] for key in defaults)
+    variables = [_variable(sections[t], t, headers[t]) for t in ("Input1", "Input2", "Output1")]
     table = []
     n1, n2, n_out = (len(v.mfs) for v in variables)
     for line, number in rules:
@@ -482,14 +502,15 @@ def _parse(text: str) -> _Fis:
     if _integer(count, number) != len(table):
         raise ValueError(f"line {number}: NumRules={count} but [Rules] lists {len(table)}")
     if not table:
-        raise ValueError("the [Rules] section has no rule")
+        raise ValueError(f"line {headers['Rules']}: the [Rules] section has no rule")
     return _Fis(name, kind, version, methods, (variables[0], variables[1]), variables[2],
-                tuple(table))
+                tuple(table), method_lines, headers["Rules"], tuple(n for _, n in rules))
 
 
-def _get(section: dict[str, tuple[str, int]], key: str, title: str) -> tuple[str, int]:
+def _get(section: dict[str, tuple[str, int]], key: str, title: str,
+         header: int) -> tuple[str, int]:
     if key not in section:
-        raise ValueError(f"[{title}] has no {key}")
+        raise ValueError(f"line {header}: [{title}] has no {key}")
     return section[key]
 
 
@@ -519,18 +540,19 @@ def _numbers(value: str, number: int) -> tuple[float, ...]:
     return out
 
 
-def _variable(section: dict[str, tuple[str, int]], title: str) -> _Variable:
-    name = _string(*_get(section, "Name", title))
-    value, number = _get(section, "Range", title)
+def _variable(section: dict[str, tuple[str, int]], title: str, header: int) -> _Variable:
+    name = _string(*_get(section, "Name", title, header))
+    value, range_line = _get(section, "Range", title, header)
+    number = range_line
     bracket = re.match(r"^\[([^\]]*)\]$", value)
     bounds = _numbers(bracket.group(1), number) if bracket else ()
     if len(bounds) != 2 or not bounds[0] < bounds[1]:
         raise ValueError(f"line {number}: expected Range=[low high] with low < high")
-    count, count_line = _get(section, "NumMFs", title)
+    count, count_line = _get(section, "NumMFs", title, header)
     count = _integer(count, count_line)
     mfs, lines = [], []
     for m in range(1, count + 1):
-        value, number = _get(section, f"MF{m}", title)
+        value, number = _get(section, f"MF{m}", title, header)
         match = _MF.match(value)
         if not match:
             raise ValueError(f"line {number}: expected MF{m}='name':'type',[params]")
@@ -556,8 +578,8 @@ def _variable(section: dict[str, tuple[str, int]], title: str) -> _Variable:
         raise ValueError(f"line {section[extra[0]][1]}: {extra[0]} beyond NumMFs={count}")
     labels = [m[0] for m in mfs]
     if len(set(labels)) != len(labels) or len(labels) < 2:
-        raise ValueError(f"[{title}] needs two or more MFs with distinct names")
-    return _Variable(name, bounds, tuple(mfs), tuple(lines))
+        raise ValueError(f"line {header}: [{title}] needs two or more MFs with distinct names")
+    return _Variable(name, bounds, tuple(mfs), tuple(lines), range_line)
 
 
 def _rule(line: str, number: int, n1: int, n2: int, n_out: int) -> tuple[int, int, int]:
