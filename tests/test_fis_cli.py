@@ -41,7 +41,7 @@ def test_exported_fis_files_drive_the_same_closed_loop(tmp_path: Path) -> None:
         for key in list(loop):
             if key not in ("name", "type", "measure", "mode"):
                 del loop[key]
-        loop["fis"] = fis
+        loop["from_fis"] = fis
     imported.pop("baseline")
     imported_path = tmp_path / "imported.yaml"
     imported_path.write_text(yaml.safe_dump(imported, sort_keys=False))

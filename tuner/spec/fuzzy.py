@@ -21,9 +21,10 @@
   gde: 0.1
   gu: {bounds: [-40, 0]}
 ```
-``fis: controller.fis`` instead takes the sets, rules and methods from a MATLAB
-``.fis`` file (its ranges give the default scaling gains), read relative to the
-spec's folder with the same limits as the spec. A variable's ``centres`` may be
+``from_fis: controller.fis`` instead takes the sets, rules and methods from a MATLAB
+``.fis`` file, read relative to the spec's folder with the same limits as the spec;
+its ranges give the scaling gains' defaults and search starts (see ``_imported``).
+What tuner cannot represent is refused naming the file's line. A variable's ``centres`` may be
 given (ordered, in ``[-1, 1]``); else they are even. With ``tune: true`` its
 centres are searched as positive gaps (``symmetric`` halves them about 0). A
 Sugeno output lists ``singletons`` (values or ranges) per set.
@@ -31,6 +32,7 @@ Sugeno output lists ``singletons`` (values or ranges) per set.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +50,7 @@ from tuner.model.values import Tunable, Value
 __all__ = ["read_fuzzy"]
 
 _NO_RULE = (None, "-", "", ".")
-#: Keys a loop with ``fis:`` takes from the file instead.
+#: Keys a loop with ``from_fis:`` takes from the file instead.
 _FROM_FIS = ("inputs", "output", "rules", "inference", "and", "implication",
              "defuzzification", "resolution")
 _SUGENO_OUTPUT = {"sets", "singletons"}
@@ -58,17 +60,17 @@ def read_fuzzy(model: schema.FuzzyLoop, path: str,
                base_dir: Path) -> tuple[dict[str, Value], FuzzyStructure]:
     """The parameters (names within the loop) and the structure of a fuzzy loop.
 
-    ``base_dir`` is the spec's folder, where a ``fis:`` file is looked for.
+    ``base_dir`` is the spec's folder, where a ``from_fis:`` file is looked for.
     """
     given = {type(model).model_fields[name].alias or name for name in model.model_fields_set}
     if model.mode != "pd+i" and model.gi is not None:
         raise SpecError(child_path(path, "gi"), "only a pd+i loop has an integral gain gi")
-    if model.fis is not None:
+    if model.from_fis is not None:
         return _imported(model, path, base_dir, given)
     for key in ("inputs", "output", "ge", "gde", "gu") + (("gi",) if model.mode == "pd+i"
                                                            else ()):
         if getattr(model, key) is None:
-            raise SpecError(child_path(path, key), "required key is missing (or give 'fis')")
+            raise SpecError(child_path(path, key), "required key is missing (or give 'from_fis')")
     sugeno = model.inference == "sugeno"
     inputs = child_path(path, "inputs")
     output = child_path(path, "output")
@@ -130,19 +132,29 @@ def _imported(model: schema.FuzzyLoop, path: str, base_dir: Path,
               given: set[str]) -> tuple[dict[str, Value], FuzzyStructure]:
     """A fuzzy loop whose sets, rules and methods come from a MATLAB ``.fis`` file.
 
-    The file's ranges give the default scaling gains (``ge``, ``gde``, ``gu``), which
-    the spec may override with values or ranges; ``tune_rules`` works as usual.
+    The file's ranges ``[-a, a]`` give the scaling gains ``ge = 1/a_e``,
+    ``gde = 1/a_de`` and ``gu = a_u``. A gain the spec leaves out is fixed there; a
+    number replaces it; a range ``{bounds: ...}`` is searched, starting from the
+    file's gain unless it gives ``initial`` (the file's gain must then lie within
+    the bounds). ``tune_rules`` works as usual.
     """
     for key in _FROM_FIS:
         if key in given:
-            raise SpecError(child_path(path, key), "a loop with 'fis' takes this from the "
-                                                   ".fis file")
-    where = child_path(path, "fis")
-    text, fis_path = referenced_file(model.fis, base_dir, where)
+            raise SpecError(child_path(path, key), "a loop with 'from_fis' takes this from "
+                                                   "the .fis file")
+    where = child_path(path, "from_fis")
+    text, _ = referenced_file(model.from_fis, base_dir, where)
+    file = shown(model.from_fis, 60)
     try:
         fis = read_fis(text)
     except ValueError as exc:
-        raise SpecError(where, f"{shown(str(fis_path))}: {exc}") from None
+        raise SpecError(where, f"{file} {exc}") from None
+    for labels, lines in zip(fis.labels, fis.lines):
+        for label, number in zip(labels, lines):
+            expected = schema.check_set_label(label)
+            if expected:
+                raise SpecError(where, f"{file} line {number}: set name {shown(label, 20)}: "
+                                       f"{expected}")
     system = fis.system
     rules = fis.rules
     first, second, out = system.first, system.second, system.output
@@ -159,6 +171,14 @@ def _imported(model: schema.FuzzyLoop, path: str, base_dir: Path,
         value = getattr(model, key)
         parameters[key] = float(default) if value is None else read_value(
             value, child_path(path, key))
+        gain = parameters[key]
+        if isinstance(gain, Tunable) and gain.initial is None:
+            if not gain.low <= default <= gain.high:
+                raise SpecError(child_path(path, key),
+                                f"the .fis file's {key} = {default:g} (from its range) is "
+                                f"outside the bounds [{gain.low:g}, {gain.high:g}]; give "
+                                "'initial'")
+            parameters[key] = dataclasses.replace(gain, initial=float(default))
     if model.mode == "pd+i":
         if model.gi is None:
             raise SpecError(child_path(path, "gi"), "required key is missing")

@@ -32,7 +32,7 @@ from tuner.objectives.metrics import METRICS
 from tuner.spec.safe_yaml import child_path
 
 __all__ = ["MAX_MAGNITUDE", "SAFE_NAME", "IDENTIFIER", "SpecModel", "GainsModel",
-           "OPTIONS", "validate", "json_schema", "kind_of", "is_safe_name"]
+           "OPTIONS", "validate", "json_schema", "kind_of", "is_safe_name", "check_set_label"]
 
 #: Largest magnitude of a finite number in a spec.
 MAX_MAGNITUDE = 1e9
@@ -53,6 +53,11 @@ _PATTERNS = {
 def is_safe_name(text: str) -> bool:
     """Whether ``text`` may name a spec or a scenario (`SAFE_NAME`, no ``..``)."""
     return re.fullmatch(SAFE_NAME, text) is not None and ".." not in text
+
+
+def check_set_label(text: str) -> str | None:
+    """None when ``text`` may label a fuzzy set (`SET_LABEL`), else what is expected."""
+    return None if re.fullmatch(SET_LABEL, text) else _PATTERNS[SET_LABEL]
 
 
 def _fail(message: str) -> PydanticCustomError:
@@ -477,7 +482,7 @@ RuleTable = Annotated[list[Annotated[list[Annotated[str, Field(max_length=16)] |
 
 
 class FuzzyLoop(Base):
-    """A fuzzy PD-like, PD+I or PI-like loop; ``fis`` takes its sets and rules from a file."""
+    """A fuzzy PD-like, PD+I or PI-like loop; ``from_fis`` takes its sets and rules from a file."""
 
     name: Identifier
     """The loop's name: its parameters are ``name.ge`` etc."""
@@ -489,8 +494,9 @@ class FuzzyLoop(Base):
     """Clamp on the loop's own output, output units."""
     mode: Literal["pd", "pd+i", "pi"] = "pd"
     """``pd``: u = gu f; ``pd+i``: plus gi times the integral of e; ``pi``: u += gu f dt."""
-    fis: FilePath | None = None
-    """A MATLAB ``.fis`` file (relative to the spec's folder) with the sets, rules and methods."""
+    from_fis: FilePath | None = None
+    """A MATLAB ``.fis`` file (relative to the spec's folder): the sets, rules, methods and
+    the scaling gains' defaults (from its ranges)."""
     inference: Literal["mamdani", "sugeno"] = "mamdani"
     """Mamdani output sets, or Sugeno singletons (weighted average)."""
     and_: Literal["min", "product"] = Field("min", alias="and")
@@ -502,9 +508,9 @@ class FuzzyLoop(Base):
     resolution: Annotated[int, Field(ge=3, le=100_001)] = 201
     """Output grid points (bisector, mom, non-triangle centroid)."""
     inputs: FuzzyInputs | None = None
-    """The sets of e and de (absent: from ``fis``)."""
+    """The sets of e and de (absent: from ``from_fis``)."""
     output: FuzzyVariable | None = None
-    """The output's sets (absent: from ``fis``)."""
+    """The output's sets (absent: from ``from_fis``)."""
     rules: Annotated[Union[Annotated[Literal["generated"], Tag("<scalar>")],
                            Annotated[RuleTable, Tag("<list>")]],
                      Discriminator(lambda v: "<list>" if isinstance(v, list)
@@ -515,11 +521,11 @@ class FuzzyLoop(Base):
                           Discriminator(_by_shape)] = False
     """Tune the consequents (``<loop>.rule.<i>.<j>``); ``true``: the cells that have a rule."""
     ge: Value | None = None
-    """Error scaling gain (default from ``fis``)."""
+    """Error scaling gain (default and search start from ``from_fis``)."""
     gde: Value | None = None
-    """Error-rate scaling gain (default from ``fis``)."""
+    """Error-rate scaling gain (default and search start from ``from_fis``)."""
     gu: Value | None = None
-    """Output scaling gain (default from ``fis``)."""
+    """Output scaling gain (default and search start from ``from_fis``)."""
     gi: Value | None = None
     """Integral gain of a ``pd+i`` loop."""
 
