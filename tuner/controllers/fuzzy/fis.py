@@ -429,7 +429,8 @@ def _partition(var: _Variable, bound: float, where: str) -> Partition:
         shape = "gaussian"
         params = [s[1] for s in sets]
     else:
-        odd = next(n for (_, t, _), n in zip(var.mfs, var.lines) if t != var.mfs[0][1])
+        gaussian = [s[0] == "gaussian" for s in sets]
+        odd = next(n for g, n in zip(gaussian, var.lines) if g != gaussian[0])
         raise ValueError(f"line {odd}: {where} {var.name!r}: mixes MF types "
                          f"{', '.join(sorted(kinds))}; a tuner partition has one shape")
     rows = tuple(tuple(v / bound for v in row) for row in zip(*params))
