@@ -141,6 +141,67 @@ def test_sugeno_gaussian_trapezoid_round_trip():
     assert any("integral" in note for note in fis_notes(problem.controller.loops[0]))
 
 
+def _matlab_mf(kind: str, p: list[float], x: np.ndarray) -> np.ndarray:
+    """A membership function by MATLAB's definition (which allows a = b or c = d)."""
+    if kind == "trimf":
+        kind, p = "trapmf", [p[0], p[1], p[1], p[2]]
+    if kind == "trapmf":
+        a, b, c, d = p
+        rise = np.where(x >= b, 1.0, np.where(x > a, (x - a) / (b - a if b > a else 1.0), 0.0))
+        fall = np.where(x <= c, 1.0, np.where(x < d, (d - x) / (d - c if d > c else 1.0), 0.0))
+        return np.minimum(rise, fall)
+    if kind == "gaussmf":
+        return np.exp(-0.5 * ((x - p[1]) / p[0]) ** 2)
+    s1, c1, s2, c2 = p
+    left = np.where(x < c1, np.exp(-0.5 * ((x - c1) / s1) ** 2), 1.0)
+    return left * np.where(x > c2, np.exp(-0.5 * ((x - c2) / s2) ** 2), 1.0)
+
+
+def _mfs(text: str, section: str) -> tuple[float, list[tuple[str, list[float]]]]:
+    """A section's range end and its MFs (type, parameters), parsed from the text."""
+    body = text.split(f"[{section}]\n")[1].split("\n\n")[0].splitlines()
+    bound = float(body[1].split()[-1].rstrip("]"))
+    mfs = []
+    for line in body[3:]:
+        kind, params = line.split(":'")[1].split("',[")
+        mfs.append((kind, [float(v) for v in params.rstrip("]").split()]))
+    return bound, mfs
+
+
+@pytest.mark.parametrize("edit", [None, _sugeno_gaussian])
+def test_moving_shoulders_outward_keeps_every_membership_in_the_range(edit):
+    """The strict shoulders ``[-2F -F b c]`` equal the former ``[-F -F b c]`` and tuner's sets
+    everywhere inside the range (MATLAB's definitions, evaluated independently)."""
+    problem = _problem(edit)
+    values = _tuned(problem, seed=6)
+    values.update({name: 0.35 for name in values if name.endswith(".spread")})
+    shoulders = 0
+    for loop in problem.controller.loops:
+        text = write_fis(loop, values, loop.name)
+        controller = read_fis(text)
+        sections = ("Input1", "Input2") + (("Output1",) if loop.system.kind == "mamdani" else ())
+        partitions = (controller.system.first, controller.system.second,
+                      controller.system.output)
+        for section, partition in zip(sections, partitions):
+            bound, mfs = _mfs(text, section)
+            x = np.linspace(-bound, bound, 2001)
+            ours = partition.memberships((x / bound)[:, None], partition.row_parameters(
+                None, None))
+            for m, (kind, p) in enumerate(mfs):
+                now = _matlab_mf(kind, p, x)
+                if kind == "trapmf" and p[1] <= -bound:  # the former form: a = b = -F
+                    assert p[0] < p[1] <= p[2] < p[3] and p[0] == 2 * p[1]
+                    shoulders += 1
+                    np.testing.assert_array_equal(now, _matlab_mf(kind, [p[1]] + p[1:], x))
+                if kind == "trapmf" and p[2] >= bound:
+                    assert p[0] < p[1] <= p[2] < p[3] and p[3] == 2 * p[2]
+                    np.testing.assert_array_equal(now, _matlab_mf(kind, p[:3] + [p[2]], x))
+                if kind == "trimf":
+                    assert p[0] < p[1] < p[2]
+                np.testing.assert_allclose(ours[:, m], now, rtol=0, atol=1e-12)
+    assert shoulders >= 4
+
+
 def test_notes_say_what_the_file_leaves_out(flc):
     problem, _ = flc
     notes = " ".join(fis_notes(problem.controller.loops[0]))
@@ -353,3 +414,134 @@ def test_fuzzylite_gaussian_sets_agree_up_to_its_firing_threshold(tmp_path, monk
     monkeypatch.setattr(FuzzySystem, "firing", lambda self, a, b, ops: np.where(
         firing(self, a, b, ops) > 1e-6, firing(self, a, b, ops), 0.0))
     np.testing.assert_allclose(got, _loop_output(loop, values, e, de), rtol=0, atol=1e-9)
+
+
+# ----------------------------------------------------- every shipped FLC, in the engines
+
+
+def _shipped_flc_configs() -> list[str]:
+    return sorted(path.name for path in (ROOT / "configs").glob("*.yaml")
+                  if "type: flc" in path.read_text())
+
+
+def _shipped_exports(name: str, tmp_path: Path, count: int):
+    """Per fuzzy loop of a shipped config at its start values: the exported file, a
+    ``count`` x ``count`` grid over its input ranges (ends included), tuner's output
+    there and ``|gu|``."""
+    path = ROOT / "configs" / name
+    problem = build(load_text(path.read_text(), source=path))
+    values = problem.values
+    for loop in problem.controller.loops:
+        if not hasattr(loop, "system"):
+            continue
+        fis = tmp_path / f"{loop.name}.fis"
+        fis.write_text(write_fis(loop, values, loop.name))
+        # the ranges as written: 1/ge and 1/gde exactly (Octave refuses inputs beyond them)
+        ends = [1.0 / float(values[f"{loop.name}.{g}"]) for g in ("ge", "gde")]
+        e, de = (g.ravel() for g in np.meshgrid(*(np.linspace(-1.0, 1.0, count) * end
+                                                  for end in ends)))
+        yield (loop, fis, e, de, _loop_output(loop, values, e, de),
+               abs(float(values[f"{loop.name}.gu"])))
+
+
+def test_every_shipped_flc_config_is_covered():
+    assert {"nasir2011_flc.yaml", "nasir2011_fis.yaml", "balancing_robot_flc.yaml",
+            "double_pendulum_flc.yaml"} <= set(_shipped_flc_configs())
+
+
+@needs_fuzzylite
+@pytest.mark.parametrize("name", _shipped_flc_configs())
+def test_every_shipped_flc_export_agrees_in_fuzzylite(tmp_path, name):
+    """fuzzylite 6 loads each export as written and agrees on a 21 x 21 grid.
+
+    Its importer integrates the centroid on 100 points, so within 10 h^2 |gu| with
+    h = 2/100 (measured up to 2.4e-4 |gu|, about 0.6 h^2). Sugeno files agree to
+    fuzzylite's firing threshold (Gaussian tails below 1e-6 dropped: 2.3e-6 |gu|).
+    No rule fires: tuner gives 0, fuzzylite NaN.
+    """
+    loops = 0
+    for loop, fis, e, de, expected, gu in _shipped_exports(name, tmp_path, 21):
+        got = np.nan_to_num(_fuzzylite(fis, e, de, tmp_path, "fis"), nan=0.0)
+        bound = 1e-5 if loop.system.kind == "sugeno" else 10 * (2 / 100) ** 2
+        assert np.max(np.abs(got - expected)) < bound * gu, (name, loop.name)
+        loops += 1
+    assert loops >= 2
+
+
+OCTAVE = shutil.which("octave")
+
+
+def _octave_toolkit() -> str | None:
+    """Why Octave's fuzzy-logic-toolkit cannot run here, or None when it can."""
+    if OCTAVE is None:
+        return ("GNU Octave not installed (Debian/Ubuntu: apt-get install octave "
+                "octave-fuzzy-logic-toolkit)")
+    probe = subprocess.run([OCTAVE, "--no-gui", "-q", "--eval",
+                            "pkg load fuzzy-logic-toolkit"], capture_output=True, timeout=120)
+    if probe.returncode:
+        return ("Octave's fuzzy-logic-toolkit not installed (Debian/Ubuntu: apt-get install "
+                "octave-fuzzy-logic-toolkit)")
+    return None
+
+
+@pytest.fixture(scope="module")
+def octave():
+    reason = _octave_toolkit()
+    if reason:
+        pytest.skip(reason)
+    return OCTAVE
+
+
+def _evalfis(octave: str, fis: Path, e, de, tmp_path: Path) -> np.ndarray:
+    """Octave's ``evalfis`` (fuzzy-logic-toolkit) of a .fis file at (e, de); NaN: no rule."""
+    inputs, outputs = tmp_path / "inputs.csv", tmp_path / "outputs.csv"
+    np.savetxt(inputs, np.column_stack([e, de]), delimiter=",", fmt="%.17g")
+    script = (f"pkg load fuzzy-logic-toolkit; fis = readfis('{fis}'); "
+              f"y = evalfis(dlmread('{inputs}'), fis); "
+              f"dlmwrite('{outputs}', y, 'precision', 17);")
+    result = subprocess.run([octave, "--no-gui", "-q", "--eval", script], capture_output=True,
+                            text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    return np.loadtxt(outputs, delimiter=",", ndmin=1)
+
+
+def _octave_agrees(octave: str, name: str, tmp_path: Path, count: int) -> None:
+    """Octave's centroid is ``trapz`` on 101 points over the output range: O(h^2) in the
+    relative step h = 2/100, asserted within 10 h^2 |gu| (measured up to 5.4e-4 |gu|,
+    about 1.3 h^2, with Gaussian inputs); Sugeno agrees to rounding."""
+    for loop, fis, e, de, expected, gu in _shipped_exports(name, tmp_path, count):
+        got = np.nan_to_num(_evalfis(octave, fis, e, de, tmp_path), nan=0.0)
+        bound = 1e-12 if loop.system.kind == "sugeno" else 10 * (2 / 100) ** 2
+        assert np.max(np.abs(got - expected)) < bound * gu, (name, loop.name)
+
+
+def test_octave_loads_and_evaluates_the_shipped_fis_file(octave, tmp_path):
+    """The Table II file as shipped, on a 5 x 5 grid (Octave's evalfis is slow)."""
+    _octave_agrees(octave, "nasir2011_fis.yaml", tmp_path, 5)
+    fis = ROOT / "configs" / "nasir2011_table2.fis"
+    grid = np.linspace(-1.0, 1.0, 5)
+    e, de = (g.ravel() for g in np.meshgrid(grid, grid))
+    got = np.nan_to_num(_evalfis(octave, fis, e, de, tmp_path), nan=0.0)
+    expected = read_fis(fis.read_text()).evaluate(e, de)
+    assert np.max(np.abs(got - expected)) < 10 * (2 / 100) ** 2
+
+
+def test_octave_refuses_the_former_shoulders(octave, tmp_path):
+    """Why the shoulders are strict: Octave reads ``[a a c d]`` but evalfis stops on it."""
+    text = (ROOT / "configs" / "nasir2011_table2.fis").read_text()
+    old = text.replace("[-2000.0 -1000.0 ", "[-1000.0 -1000.0 ")
+    assert old != text
+    fis = tmp_path / "former.fis"
+    fis.write_text(old)
+    result = subprocess.run([octave, "--no-gui", "-q", "--eval",
+                             f"pkg load fuzzy-logic-toolkit; evalfis([0 0], readfis('{fis}'));"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0
+    assert "trapmf's second argument must be a parameter vector" in result.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _shipped_flc_configs())
+def test_every_shipped_flc_export_agrees_in_octave(octave, tmp_path, name):
+    """Every shipped fuzzy loop's export in Octave's evalfis on a 9 x 9 grid."""
+    _octave_agrees(octave, name, tmp_path, 9)

@@ -71,9 +71,8 @@ class _Fis:
     inputs: tuple[_Variable, _Variable]
     output: _Variable
     rules: tuple[tuple[int, int, int], ...]  # 1-based (input 1 MF, input 2 MF, output MF)
-    #: Line numbers of the methods (as ``methods``), the [Rules] header and each rule.
+    #: Line numbers of the methods (as ``methods``; absent: the [System] header) and rules.
     method_lines: tuple[int, int, int, int, int] = field(default=(0,) * 5, compare=False)
-    rules_line: int = field(default=0, compare=False)
     rule_lines: tuple[int, ...] = field(default=(), compare=False)
 
 
@@ -321,7 +320,8 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
     text
         The file's content. Supported: Mamdani (AndMethod min|prod, ImpMethod
         min|prod, AggMethod max, DefuzzMethod centroid|bisector|mom) and zero-order
-        Sugeno (``constant`` outputs, DefuzzMethod wtaver); MFs trimf, trapmf,
+        Sugeno (``constant`` outputs, ImpMethod prod, AggMethod sum, DefuzzMethod
+        wtaver), OrMethod max|probor (unused: rules are AND rules); MFs trimf, trapmf,
         gaussmf and gauss2mf shoulders; AND rules of weight 1 naming both inputs,
         at most one per pair of sets. Every range must be symmetric, ``[-a, a]``.
     resolution
@@ -331,7 +331,7 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
     Raises
     ------
     ValueError
-        On anything unsupported or malformed, naming the line.
+        On anything unsupported or malformed: ``line N: what``.
     """
     fis = _parse(text)
     kind = fis.kind
@@ -352,8 +352,9 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
         where = f"input {k + 1}" if k < 2 else "output"
         lo, hi = var.range
         if not (np.isfinite(hi) and hi > 0 and lo == -hi):
-            raise ValueError(f"line {var.range_line}: {where} {var.name!r}: range [{_number(lo)} {_number(hi)}] is "
-                             "not symmetric about 0; tuner needs [-a, a] with a > 0")
+            raise ValueError(f"line {var.range_line}: {where} {var.name!r}: range "
+                             f"[{_number(lo)} {_number(hi)}] is not symmetric about 0; tuner "
+                             "needs [-a, a] with a > 0")
         bounds.append(hi)
         if k == 2 and kind == "sugeno":
             bad = [(m, t) for m, (_, t, _) in enumerate(var.mfs) if t != "constant"]
@@ -367,8 +368,8 @@ def read_fis(text: str, resolution: int = 201) -> FisController:
     rules = np.full((first.size, second.size), -1, dtype=int)
     for (i, j, k), number in zip(fis.rules, fis.rule_lines):
         if rules[i - 1, j - 1] >= 0:
-            raise ValueError(f"line {number}: two rules for e is {first.labels[i - 1]!r} and de is "
-                             f"{second.labels[j - 1]!r}; tuner's table holds one")
+            raise ValueError(f"line {number}: two rules for e is {first.labels[i - 1]!r} and "
+                             f"de is {second.labels[j - 1]!r}; tuner's table holds one")
         rules[i - 1, j - 1] = k - 1
     system = FuzzySystem(kind, first, second, output, and_method=_METHODS[and_m],
                          implication=_METHODS.get(imp, "min"),
@@ -505,7 +506,7 @@ def _parse(text: str) -> _Fis:
     if not table:
         raise ValueError(f"line {headers['Rules']}: the [Rules] section has no rule")
     return _Fis(name, kind, version, methods, (variables[0], variables[1]), variables[2],
-                tuple(table), method_lines, headers["Rules"], tuple(n for _, n in rules))
+                tuple(table), method_lines, tuple(n for _, n in rules))
 
 
 def _get(section: dict[str, tuple[str, int]], key: str, title: str,
