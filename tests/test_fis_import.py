@@ -170,6 +170,7 @@ _AT = "controller.loops[0].from_fis: 'mine.fis' line"
     ("Range=[-1.0 1.0]", "Range=[-1.0 2.0]", "line 16: input 1 'e': range [-1.0 2.0] is "
                                              "not symmetric"),
     ("MF3='NS'", "MF3='N S'", "line 20: set name 'N S': expected at most 16 letters"),
+    ("MF3='NS'", "MF3='\x1b[2J'", "line 20: set name '\\x1b[2J': expected"),  # escaped
     ("1 1, 1 (1) : 1", "1 1, 1 (1) : 2", "line 51: OR rules are not supported"),
     ("1 1, 1 (1) : 1", "1 1, 1 (0.5) : 1", "line 51: rule weight 0.5 is not supported"),
 ])
