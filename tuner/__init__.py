@@ -17,8 +17,8 @@ from typing import Any
 from tuner.registry import TUNER_VERSION as __version__
 
 __all__ = ["load_spec", "build_problem", "tune", "resume", "evaluate", "check", "check_plants",
-           "linearise", "baseline", "robust", "pareto", "report", "export_fis", "describe",
-           "schema", "__version__"]
+           "linearise", "baseline", "robust", "pareto", "report", "export_fis", "export",
+           "control_loops", "describe", "schema", "__version__"]
 
 def __getattr__(name: str) -> Any:
     """``tuner.<function>``: the API function of that name (PEP 562)."""

@@ -42,6 +42,7 @@ from tuner.commands.linearise import format_text, write as write_analysis
 from tuner.commands.tune import (Generation, Infeasible, NotStarted, TunedLoop, TuneResult, run,
                                  start_run, write_records, write_spec)
 from tuner.commands.verdict import ScenarioVerdict, verdict
+from tuner.commands.export import FORMATS as EXPORT_FORMATS, PRECISIONS, write_export
 from tuner.controllers.fuzzy.fis import write_fis
 from tuner.controllers.fuzzy.loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
@@ -62,12 +63,13 @@ from tuner.records.summary import load_run
 from tuner.registry import descriptions
 from tuner.report.pages import format_value, write_report
 from tuner.spec import LOOP_TYPES, Spec, json_schema, load, load_text, read_gains_file
+from tuner.spec.files import read_transfer_file
 from tuner.spec.matrices import plant_document
 from tuner.spec.settings import EXECUTORS, ExecutorSpec
 
 __all__ = ["load_spec", "build_problem", "tune", "resume", "evaluate", "check", "check_plants",
-           "linearise", "baseline", "robust", "pareto", "report", "export_fis", "describe",
-           "schema", "load_plugins", "format_value", "Evaluation", "ExecutorChoice", "Generation",
+           "linearise", "baseline", "robust", "pareto", "report", "export_fis", "export",
+           "control_loops", "describe", "schema", "load_plugins", "format_value", "Evaluation", "ExecutorChoice", "Generation",
            "Infeasible", "Linearised", "NotStarted", "ParetoRun", "PlantCheck", "RobustRun",
            "TuneResult", "TunedLoop", "WorkerLost", "Written"]
 
@@ -470,6 +472,64 @@ def export_fis(run: str | os.PathLike[str],
             write_text(path, write_fis(loop, values, f"{problem.name}_{loop.name}"))
             written.append(path)
     return written
+
+
+def export(run: str | os.PathLike[str], format: str = "fis", *, precision: str = "double",
+           out: str | os.PathLike[str] | None = None) -> list[Path]:
+    """A run's tuned controller as files to deploy, into ``out`` (default ``<run>/export``);
+    the paths written (`tuner.commands.export`, [Exports](export.md)).
+
+    Parameters
+    ----------
+    run
+        The run folder.
+    format
+        ``fis`` (each fuzzy loop as a MATLAB ``.fis`` file, `export_fis`), ``c``
+        (``tuner_controller.h`` / ``.c``, ``test_vectors.csv``, ``test_main.c``), ``matlab``
+        (``tuner_controller.m``: the PID loops as ``pid`` / ``pidstd`` objects and the
+        mixing) or ``control`` (``tuner_control.yaml``: the PID loops' discrete transfer
+        functions and parallel gains, a gains file too; `control_loops` reads it).
+    precision
+        ``double`` or ``float``: the C code's ``tuner_real``.
+
+    Raises
+    ------
+    tuner.errors.SpecError
+        Not a run folder; a format or precision tuner does not write; ``matlab`` or
+        ``control`` for a controller without a PID loop.
+    """
+    if format == "fis":
+        return export_fis(run, out)
+    if format not in EXPORT_FORMATS:
+        raise SpecError("--format", f"{format!r} is not one of {', '.join(EXPORT_FORMATS)}")
+    if precision not in PRECISIONS:
+        raise SpecError("--precision", f"{precision!r} is not one of {', '.join(PRECISIONS)}")
+    folder = Path(run)
+    _, problem, values = load_run(folder)
+    with open_run(Path(out) if out is not None else folder / "export") as target:
+        try:
+            return write_export(problem, values, format, target, precision)
+        except ValueError as error:
+            raise SpecError("--format", str(error)) from None
+
+
+def control_loops(path: str | os.PathLike[str]
+                  ) -> dict[str, tuple[control.TransferFunction, control.TransferFunction]]:
+    """Per PID loop of a ``tuner export --format control`` file, its discrete ``C(z)`` and
+    ``C_r(z)`` as python-control transfer functions (``dt`` set), the loop's output being
+    ``u = C_r(z) r - C(z) y`` while its limits are inactive.
+
+    Raises
+    ------
+    tuner.errors.SpecError
+        When the file is no such export.
+    """
+    loops = {}
+    for name, t in read_transfer_file(Path(path)).items():
+        loops[name] = (control.tf(t.numerator, t.denominator, t.dt, name=f"{name}_C"),
+                       control.tf(t.reference_numerator, t.reference_denominator, t.dt,
+                                  name=f"{name}_Cr"))
+    return loops
 
 
 def describe() -> dict[str, dict[str, str]]:

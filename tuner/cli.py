@@ -253,7 +253,7 @@ def _executor(args: argparse.Namespace):
 def cmd_export(args: argparse.Namespace) -> int:
     from tuner import api
 
-    for path in api.export_fis(args.run, _path(args.out)):
+    for path in api.export(args.run, args.format, precision=args.precision, out=_path(args.out)):
         print(f"wrote {path}")
     return EXIT_OK
 
@@ -420,9 +420,16 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str, list]] = {
     "evaluate": (cmd_evaluate, "score a gains file against the spec; write metrics and traces", [
         _SPEC, (("--gains",), {"required": True, "metavar": "FILE", "help": "gains YAML"}),
         _OUT, _FORCE, _VERBOSE]),
-    "export": (cmd_export, "write a run's tuned fuzzy loops as MATLAB .fis files", [
+    "export": (cmd_export, "write a run's tuned controller to deploy: .fis files, C99 code with "
+                           "test vectors, a MATLAB script, python-control transfer functions", [
         (("run",), {"metavar": "RUN", "help": "run directory (results/<run-id>)"}),
-        (("--format",), {"choices": ["fis"], "default": "fis", "help": "file format"}),
+        (("--format",), {"choices": ["fis", "c", "matlab", "control"], "default": "fis",
+                         "help": "fis: each fuzzy loop as a MATLAB .fis file (default); c: "
+                                 "tuner_controller.h/.c, test_vectors.csv, test_main.c; matlab: "
+                                 "tuner_controller.m (pid/pidstd objects, mixing matrix); "
+                                 "control: tuner_control.yaml (transfer functions, gains)"}),
+        (("--precision",), {"choices": ["double", "float"], "default": "double",
+                            "help": "the C code's number type (default double)"}),
         (("--out",), {"metavar": "DIR", "help": "folder (default RUN/export)"})]),
     "report": (cmd_report, "write a run's report (report.md, report.html) from its records", [
         (("run",), {"metavar": "RUN", "help": "run directory (results/<run-id>)"}),

@@ -27,7 +27,7 @@ import numpy as np
 from tuner.controllers.fuzzy.inference import Inference
 from tuner.controllers.fuzzy.loop import FuzzyLoop
 from tuner.controllers.pid import PIDLoop
-from tuner.maths.ops import Ops, backend_of
+from tuner.maths.ops import NUMPY, Ops, backend_of
 
 __all__ = ["Loop", "LoopController", "mixing_name"]
 
@@ -176,6 +176,19 @@ class LoopController:
         """Each loop's measurement rounded to its sensor's quantum (unchanged where 0)."""
         return [yj if not q else q * ops.floor(yj / q + 0.5)
                 for yj, q in zip(ys, self.quanta or (0.0,) * len(ys))]
+
+    def sensed(self, y: np.ndarray) -> np.ndarray:
+        """What each loop reads at each sample, ``(R, N + 1, L)``, from the measurements as
+        given to ``step`` (noise included) at every sample ``(R, N + 1, L)``: rounded to its
+        sensor's quantum, then delayed by its sensor's samples (the first sample read until
+        the delay has passed), the ``y`` the loops' own steps take (NumPy)."""
+        read = np.stack(self._quantised([y[..., j] for j in range(y.shape[-1])], NUMPY),
+                        axis=-1)
+        for j, d in enumerate(self._delays):
+            if d:
+                read[:, :, j] = np.concatenate(
+                    [np.repeat(read[:, :1, j], d, axis=1), read[:, :-d, j]], axis=1)[:, :y.shape[1]]
+        return read
 
     @property
     def symbolic(self) -> bool:

@@ -15,7 +15,8 @@ from tuner.errors import SpecError, listed, shown
 from tuner.spec import schema
 from tuner.spec.safe_yaml import parse, read_text, read_yaml
 
-__all__ = ["resolve", "referenced_file", "check_gains_text", "read_gains_file"]
+__all__ = ["resolve", "referenced_file", "check_gains_text", "read_gains_file",
+           "read_transfer_file"]
 
 
 def resolve(given: str, base_dir: Path) -> Path:
@@ -63,3 +64,19 @@ def read_gains_file(path: Path | Mapping[str, object], names: tuple[str, ...],
     if missing:
         raise SpecError(field, f"missing tuned parameter(s): {listed(missing, 120)}")
     return dict(model.gains)
+
+
+def read_transfer_file(path: Path) -> dict[str, schema.DiscreteTransfer]:
+    """The PID loops' transfer functions of a ``tuner export --format control`` file.
+
+    Raises
+    ------
+    SpecError
+        When the file is no gains file or holds no ``transfer`` section.
+    """
+    model = schema.validate(schema.GainsModel, read_yaml(Path(path), str(path)), str(path),
+                            echo=False)
+    if not model.transfer:
+        raise SpecError(f"{path}: transfer", "no PID loop's transfer functions (write them "
+                                             "with tuner export --format control)")
+    return dict(model.transfer)

@@ -995,6 +995,25 @@ class ParallelEquivalent(Base):
     """Setpoint weight of the derivative term."""
 
 
+Coefficients = Annotated[list[Number], Field(min_length=1, max_length=8)]
+
+
+class DiscreteTransfer(Base):
+    """A PID loop's discrete transfer functions with its limits inactive, ``u = C_r(z) r -
+    C(z) y``: coefficients from the highest power of z down."""
+
+    dt: Positive
+    """Sample time, s."""
+    numerator: Coefficients
+    """Numerator of ``C(z)``, the feedback path."""
+    denominator: Coefficients
+    """Denominator of ``C(z)``."""
+    reference_numerator: Coefficients
+    """Numerator of ``C_r(z)``, the reference's path."""
+    reference_denominator: Coefficients
+    """Denominator of ``C_r(z)``."""
+
+
 class GainsModel(Base):
     """A gains file: ``gains: {loop.parameter: value}``, and what tuner writes beside it."""
 
@@ -1002,6 +1021,9 @@ class GainsModel(Base):
     """The value of each parameter, by name (``loop.parameter``)."""
     parallel: dict[Name, ParallelEquivalent] | None = None
     """Per PID loop, its parallel equivalent (written by tuner; reading uses ``gains``)."""
+    transfer: dict[Name, DiscreteTransfer] | None = None
+    """Per PID loop, its discrete transfer functions (``tuner export --format control``;
+    reading uses ``gains``)."""
 
 
 # --- errors ---------------------------------------------------------------------------------
