@@ -29,5 +29,6 @@ nav:
   - Feasibility check: feasibility.md
   - Gradient-based tuning: gradient.md
   - Reports: reports.md
+  - "Exports: C, MATLAB, python-control": export.md
   - Run records: records.md
   - Design: design.md

@@ -1,6 +1,6 @@
 """``tuner export --format c``: the C99 controller compiles with ``-Wall -Werror -pedantic`` and
 replays tuner's own closed loop, sample by sample, within 1e-12 (PID) and 1e-9 (fuzzy) in
-double precision and 1e-3 of ``max(1, |u|)`` in float; names from a spec never reach the C
+double precision and 1e-4 of the largest command in float; names from a spec never reach the C
 code as code.
 
 The oracle is tuner's NumPy controller stepping the run's closed loop (``test_vectors.csv``);
@@ -30,7 +30,7 @@ from tuner.records.filenames import file_stems
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 CC = shutil.which("cc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc) on this machine")
-PID_BOUND, FUZZY_BOUND, FLOAT_BOUND = 1e-12, 1e-9, 1e-3
+PID_BOUND, FUZZY_BOUND, FLOAT_BOUND = 1e-12, 1e-9, 1e-4
 
 
 def replay(folder: Path) -> tuple[int, float, float]:

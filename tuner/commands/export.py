@@ -441,7 +441,7 @@ int main(int argc, char **argv)
     FILE *file = fopen(argc > 1 ? argv[1] : "test_vectors.csv", "r");
     tuner_controller_state state;
     tuner_real y[TUNER_N_Y], r[TUNER_N_R], u[TUNER_N_U];
-    double expected[TUNER_N_U], largest = 0.0, relative = 0.0;
+    double expected[TUNER_N_U], largest = 0.0, scale = 1.0;
     long scenario = -1, rows = 0;
     if (file == NULL || fgets(line, sizeof line, file) == NULL) {
         fprintf(stderr, "cannot read the test vectors\n");
@@ -462,14 +462,13 @@ int main(int argc, char **argv)
         tuner_controller_step(&state, y, r, u);
         for (k = 0; k < TUNER_N_U; ++k) {
             double difference = fabs((double)u[k] - expected[k]);
-            double scale = fabs(expected[k]) > 1.0 ? fabs(expected[k]) : 1.0;
             if (!(difference <= largest)) largest = difference;
-            if (!(difference / scale <= relative)) relative = difference / scale;
+            if (fabs(expected[k]) > scale) scale = fabs(expected[k]);
         }
         ++rows;
     }
     fclose(file);
-    printf("samples %ld largest difference %.3e relative %.3e\n", rows, largest, relative);
+    printf("samples %ld largest difference %.3e relative %.3e\n", rows, largest, largest / scale);
     return 0;
 }
 """
@@ -478,7 +477,7 @@ int main(int argc, char **argv)
 def test_main_c() -> str:
     """``test_main.c``: replays ``test_vectors.csv`` (the path its first argument, by
     default the file beside it) and prints ``samples N largest difference D relative R``
-    (R: each difference over ``max(1, |u|)``)."""
+    (R: D over the largest command, or over 1 when every command is smaller)."""
     return _TEST_MAIN
 
 
