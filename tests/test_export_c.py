@@ -24,6 +24,7 @@ import yaml
 import tuner
 from tuner.cli import main
 from tuner.commands.export import c_identifier, controller_c, write_export
+from tuner.controllers.fuzzy.fis import write_fis
 from tuner.controllers.fuzzy.loop import FuzzyLoop
 from tuner.records.filenames import file_stems
 
@@ -163,6 +164,33 @@ def test_every_fuzzy_kind_replays_within_the_fuzzy_bound(name: str, tmp_path: Pa
     samples, largest, _ = replay(tmp_path)
     assert samples > 50   # the PI-like start lets the robot fall after half a second
     assert largest <= FUZZY_BOUND
+
+
+@needs_cc
+def test_a_loop_read_from_a_fis_file_replays_its_explicit_sets(tmp_path: Path) -> None:
+    spec = robot_flc()
+    problem = tuner.build_problem(copy.deepcopy(spec))
+    fis = tmp_path / "tilt.fis"
+    fis.write_text(write_fis(problem.controller.loops[1], dict(problem.values), "tilt"))
+    tilt = spec["controller"]["loops"][1]
+    for key in ("inputs", "output", "rules", "tune_rules", "inference", "and", "implication",
+                "defuzzification"):
+        tilt.pop(key)
+    tilt["fis"] = str(fis)
+    problem = tuner.build_problem(spec)
+    assert problem.controller.loops[1].system.first.is_explicit
+    write_export(problem, dict(problem.values), "c", tmp_path / "c")
+    samples, largest, _ = replay(tmp_path / "c")
+    assert samples > 20 and largest <= FUZZY_BOUND
+
+
+@pytest.mark.slow
+@needs_cc
+@pytest.mark.parametrize("config", sorted(p.stem for p in CONFIGS.glob("*.yaml")))
+def test_every_shipped_config_s_start_replays(config: str, tmp_path: Path) -> None:
+    problem = tuner.build_problem(CONFIGS / f"{config}.yaml")
+    write_export(problem, dict(problem.values), "c", tmp_path)
+    assert replay(tmp_path)[1] <= bound(problem)
 
 
 @needs_cc

@@ -162,7 +162,8 @@ def _literal(value: float, precision: str) -> str:
         infinity = "HUGE_VALF" if precision == "float" else "HUGE_VAL"
         return infinity if value > 0 else f"-{infinity}"
     if precision == "float":
-        return f"{float(np.float32(value))!r}f"  # repr always holds a point or an exponent
+        text = str(np.float32(value))  # the shortest text that reads back as this float
+        return text + ("f" if any(c in text for c in ".e") else ".0f")
     return repr(float(value))
 
 
