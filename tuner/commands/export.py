@@ -28,6 +28,7 @@ reads as a start.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import re
 from dataclasses import dataclass
 from importlib import resources
@@ -157,12 +158,16 @@ def vectors_csv(controller: LoopController, vectors: list[Vectors]) -> str:
 # --- C ----------------------------------------------------------------------------------------
 
 def _literal(value: float, precision: str) -> str:
-    """A C literal that reads back as ``value`` (rounded to ``float`` for that precision)."""
+    """A C literal that reads back as ``value`` (rounded to ``float`` for that precision, and
+    ``HUGE_VAL`` / ``HUGE_VALF`` beyond the type's range)."""
+    if precision == "float":
+        with np.errstate(over="ignore"):
+            value = np.float32(value)
     if np.isinf(value):
         infinity = "HUGE_VALF" if precision == "float" else "HUGE_VAL"
         return infinity if value > 0 else f"-{infinity}"
     if precision == "float":
-        text = str(np.float32(value))  # the shortest text that reads back as this float
+        text = str(value)  # the shortest text that reads back as this float
         return text + ("f" if any(c in text for c in ".e") else ".0f")
     return repr(float(value))
 
@@ -190,50 +195,45 @@ def _fuzzy_system(loop: FuzzyLoop, values: dict[str, float], tag: str, precision
     fields = {"sugeno": int(system.kind == "sugeno"),
               "and_product": int(system.and_method == "product"),
               "implication_product": int(system.implication == "product"),
-              "defuzzification": _DEFUZZIFICATION[system.defuzzification], "n_out": n_out}
-    partitions = []
+              "defuzzification": _DEFUZZIFICATION[system.defuzzification]}
     for label, partition, params in (("E", system.first, inference.first),
                                      ("DE", system.second, inference.second)):
-        names = []
+        sets = {"shape": _SHAPES[partition.shape], "n": partition.size}
         for k, row in enumerate(params):
-            names.append(f"{tag}_{label}_P{k}")
-            text.append(_array(names[-1], np.ravel(np.asarray(row, dtype=float)), precision))
-        names += ["NULL"] * (4 - len(names))
-        for side, flags in (("LEFT", partition.open_left), ("RIGHT", partition.open_right)):
-            text.append(_array(f"{tag}_{label}_{side}", flags.astype(int), precision,
-                               "unsigned char"))
-        partitions.append(f"{{{_SHAPES[partition.shape]}, {partition.size}, {', '.join(names)}, "
-                          f"{tag}_{label}_LEFT, {tag}_{label}_RIGHT}}")
-    text.append(_array(f"{tag}_RULES", table, precision, "int"))
-    pointers = dict.fromkeys(["singletons", "area0", "area1", "moment0", "moment1", "moment2",
-                              "overlap0", "overlap1", "overlap2", "grid", "grid_sets",
-                              "area_weights", "moment_weights"], "NULL")
-    grid_size = 0
+            sets[f"p{k}"] = f"{tag}_{label}_P{k}"
+            text.append(_array(sets[f"p{k}"], np.ravel(np.asarray(row, dtype=float)), precision))
+        for side, flags in (("open_left", partition.open_left),
+                            ("open_right", partition.open_right)):
+            sets[side] = f"{tag}_{label}_{side.upper()}"
+            text.append(_array(sets[side], flags.astype(int), precision, "unsigned char"))
+        fields["first" if label == "E" else "second"] = _initializer(sets, "    ")
+    fields.update(n_out=n_out, rules=f"{tag}_RULES")
+    text.append(_array(fields["rules"], table, precision, "int"))
+    named: dict[str, np.ndarray] = {}
     if inference.singletons is not None:
-        pointers["singletons"] = f"{tag}_SINGLETONS"
-        text.append(_array(pointers["singletons"], np.ravel(inference.singletons), precision))
-    elif inference.triangle is not None:
+        named["singletons"] = inference.singletons
+    elif inference.triangle is not None:  # the exact centroid's coefficients
         area, moment, overlap = inference.triangle
         for group, arrays in (("area", area), ("moment", moment), ("overlap", overlap)):
-            for k, a in enumerate(arrays):
-                pointers[f"{group}{k}"] = f"{tag}_{group.upper()}{k}"
-                text.append(_array(pointers[f"{group}{k}"], np.ravel(np.asarray(a, dtype=float)),
-                                   precision))
-    else:
-        grid_size = system.resolution
-        area_weights, moment_weights = _grid_weights(system.grid)
-        sets = np.concatenate([np.broadcast_to(np.asarray(mu, dtype=float), (1, grid_size))[0]
-                               for mu in inference.output])
-        for key, data in (("grid", system.grid), ("grid_sets", sets),
-                          ("area_weights", area_weights), ("moment_weights", moment_weights)):
-            pointers[key] = f"{tag}_{key.upper()}"
-            text.append(_array(pointers[key], data, precision))
-    body = ", ".join(f"{v}" for v in (fields["sugeno"], fields["and_product"],
-                                       fields["implication_product"], fields["defuzzification"],
-                                       *partitions, fields["n_out"], f"{tag}_RULES",
-                                       *pointers.values(), grid_size))
-    text.append(f"static const tuner_fuzzy_system {tag}_SYSTEM = {{{body}}};\n")
-    return "\n".join(text), max(n1, n2, n_out), grid_size
+            named.update({f"{group}{k}": a for k, a in enumerate(arrays)})
+    else:  # the output sets on the grid
+        named.update(zip(("area_weights", "moment_weights"), _grid_weights(system.grid)))
+        named["grid"] = system.grid
+        named["grid_sets"] = np.concatenate([np.broadcast_to(np.asarray(mu, dtype=float),
+                                                             (1, system.resolution))[0]
+                                             for mu in inference.output])
+        fields["grid_size"] = system.resolution
+    for key, data in named.items():
+        fields[key] = f"{tag}_{key.upper()}"
+        text.append(_array(fields[key], np.ravel(np.asarray(data, dtype=float)), precision))
+    text.append(f"static const tuner_fuzzy_system {tag}_SYSTEM = {_initializer(fields, '')};\n")
+    return "\n".join(text), max(n1, n2, n_out), int(fields.get("grid_size", 0))
+
+
+def _initializer(fields: dict[str, str | int], indent: str) -> str:
+    """A C99 designated initializer, one field a line (the others are 0 and NULL)."""
+    inner = f",\n{indent}    ".join(f".{k} = {v}" for k, v in fields.items())
+    return f"{{\n{indent}    {inner}\n{indent}}}"
 
 
 def _grid_weights(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -297,7 +297,7 @@ def controller_c(problem: Problem, values: dict[str, float], precision: str = "d
     ys, us = _signal_names(controller)
     taken: set[str] = set()
     tags = ["LOOP_" + c_identifier(loop.name, taken) for loop in controller.loops]
-    lit = lambda v: _literal(float(v), precision)  # noqa: E731
+    lit = functools.partial(_literal, precision=precision)
     name = _comment(problem.name)
     header = [f"/* {name}: the controller tuner tuned, as C99 (tuner export --format c). */",
               "#ifndef TUNER_CONTROLLER_H", "#define TUNER_CONTROLLER_H", "",
@@ -344,19 +344,22 @@ def controller_c(problem: Problem, values: dict[str, float], precision: str = "d
             kp, ki, kd, tf = loop.parallel(values)
             b, c = loop.weights(values)
             constants.append(f"/* {loop.form} form, as its parallel equivalent */")
-            constants.append(f"static const tuner_pid {tag} = {{{', '.join(lit(v) for v in (kp, ki, kd, tf, b, c))}}};")
+            gains = dict(zip(("kp", "ki", "kd", "tf", "b", "c"),
+                             (lit(v) for v in (kp, ki, kd, tf, b, c))))
+            constants.append(f"static const tuner_pid {tag} = {_initializer(gains, '')};")
         else:
             sections.add("fuzzy")
             text, sets, grid = _fuzzy_system(loop, values, tag, precision)
             most_sets, most_grid = max(most_sets, sets), max(most_grid, grid)
             constants.append(text)
-            gi = values.get(f"{loop.name}.gi", 0.0)
-            gains = ", ".join(lit(values[f"{loop.name}.{g}"]) for g in ("ge", "gde", "gu"))
-            constants.append(f"static const tuner_fuzzy {tag} = {{{_MODES[loop.mode]}, "
-                             f"{gains}, {lit(gi)}, &{tag}_SYSTEM}};")
+            gains = {"mode": _MODES[loop.mode]}
+            gains.update((g, lit(values[f"{loop.name}.{g}"])) for g in ("ge", "gde", "gu", "gi")
+                         if f"{loop.name}.{g}" in values)
+            gains["system"] = f"&{tag}_SYSTEM"
+            constants.append(f"static const tuner_fuzzy {tag} = {_initializer(gains, '')};")
         low, high = loop.output_limits
-        constants.append(f"#define {tag}_LOW {lit(low)}")
-        constants.append(f"#define {tag}_HIGH {lit(high)}")
+        constants.append(f"#define {tag}_LOW ({lit(low)})")
+        constants.append(f"#define {tag}_HIGH ({lit(high)})")
         constants.append("")
     source += [f"#define TUNER_MAX_SETS {most_sets}", f"#define TUNER_MAX_GRID {most_grid}", ""]
     source += constants
@@ -369,7 +372,7 @@ def _step(problem: Problem, values: dict[str, float], tags: list[str], precision
           ) -> list[str]:
     """``tuner_controller_init`` and ``tuner_controller_step``, written out loop by loop."""
     controller = problem.controller
-    lit = lambda v: _literal(float(v), precision)  # noqa: E731
+    lit = functools.partial(_literal, precision=precision)
     n, m = len(controller.loops), len(controller.inputs)
     rated = {a for a, rate in enumerate(controller.rate_limits or ()) if np.isfinite(rate)}
     out = ["void tuner_controller_init(tuner_controller_state *s)", "{",
