@@ -193,6 +193,31 @@ def test_every_shipped_config_s_start_replays(config: str, tmp_path: Path) -> No
     assert replay(tmp_path)[1] <= bound(problem)
 
 
+FORMS = {"series": {"form": "series"},
+         "standard without ti and n": {"ti": None, "n": None},
+         "series without n, tuned c": {"form": "series", "n": None,
+                                       "c": {"bounds": [0, 1], "initial": 0.4}},
+         "parallel with a filter": {"form": None, "ti": None, "td": None, "n": None,
+                                    "ki": {"bounds": [0, 5]}, "kd": {"bounds": [0, 1]},
+                                    "derivative_filter": 0.05}}
+
+
+@needs_cc
+@pytest.mark.parametrize("form", list(FORMS))
+def test_every_pid_form_replays_exactly(form: str, tmp_path: Path) -> None:
+    spec = yaml.safe_load((CONFIGS / "linear_third_order_pidstd.yaml").read_text())
+    loop = spec["controller"]["loops"][0]
+    for key, value in FORMS[form].items():
+        if value is None:
+            loop.pop(key)
+        else:
+            loop[key] = value
+    problem = tuner.build_problem(spec)
+    write_export(problem, dict(problem.values), "c", tmp_path)
+    samples, largest, _ = replay(tmp_path)
+    assert samples > 100 and largest <= PID_BOUND
+
+
 @needs_cc
 def test_a_rate_limit_and_feedforward_and_weights_replay_exactly(tmp_path: Path) -> None:
     problem = tuner.build_problem(CONFIGS / "linear_third_order_pidstd.yaml")
