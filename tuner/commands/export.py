@@ -49,7 +49,7 @@ __all__ = ["FORMATS", "PRECISIONS", "Vectors", "c_identifier", "controller_c", "
 
 FORMATS = ("fis", "c", "matlab", "control")
 PRECISIONS = ("double", "float")
-#: The file each format writes beside the C code's (``fis``: one ``<loop>.fis`` per loop).
+#: The files ``--format c`` writes, in that order (``fis`` writes one ``<loop>.fis`` per loop).
 C_FILES = ("tuner_controller.h", "tuner_controller.c", "test_vectors.csv", "test_main.c")
 MATLAB_FILE = "tuner_controller.m"
 CONTROL_FILE = "tuner_control.yaml"
@@ -488,6 +488,7 @@ def test_main_c() -> str:
 # --- MATLAB and python-control ---------------------------------------------------------------
 
 def _pid_loops(problem: Problem) -> list[PIDLoop]:
+    """The controller's PID loops, in order."""
     return [loop for loop in problem.controller.loops if isinstance(loop, PIDLoop)]
 
 
@@ -554,7 +555,7 @@ def _m(value: float) -> str:
     return ("Inf" if value > 0 else "-Inf") if np.isinf(value) else repr(float(value))
 
 
-def control_document(problem: Problem, values: dict[str, float]) -> dict:
+def control_document(problem: Problem, values: dict[str, float]) -> dict[str, dict]:
     """``tuner_control.yaml``'s content: ``gains`` (every parameter of the run's controller, so
     the file serves ``tune --start`` and ``evaluate --gains``), ``parallel`` (each PID loop's
     continuous parallel gains) and ``transfer``: per PID loop its sample time ``dt`` (s) and
