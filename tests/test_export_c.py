@@ -62,6 +62,25 @@ def vectors(folder: Path) -> dict[str, np.ndarray]:
     return {name: data[:, k] for k, name in enumerate(rows[0])}
 
 
+def recorded_vectors(run: Path, problem: tuner.api.Problem, samples: list[int]) -> str:
+    """``test_vectors.csv`` made of the run's recorded traces: each loop's measured signal and
+    reference, each input's command, the first ``samples[s]`` of scenario s (the samples the
+    controller stepped: to the scenario's end or the plant's failure)."""
+    ys = [c_identifier(signal, set()) for signal in problem.controller.measured]
+    us = [c_identifier(name, set()) for name in problem.controller.inputs]
+    lines = [",".join(["scenario", "t"] + [f"y_{n}" for n in ys] + [f"r_{n}" for n in ys]
+                      + [f"u_{n}" for n in us])]
+    for s, stem in enumerate(file_stems(sc.name for sc in problem.scenarios)):
+        with open(run / "traces" / f"tuned_{stem}.csv") as f:
+            rows = list(csv.DictReader(f))
+        for row in rows[:samples[s]]:
+            values = ([row["t"]] + [row[m] for m in problem.controller.measured]
+                      + [row[f"{m}_ref"] for m in problem.controller.measured]
+                      + [row[u] for u in problem.controller.inputs])
+            lines.append(",".join([str(s), *values]))
+    return "\n".join(lines) + "\n"
+
+
 # --- every shipped config family, from a short tune -------------------------------------------
 
 FAMILIES = ["balancing_robot_pid", "balancing_robot_flc", "linear_third_order_pidstd",
@@ -85,7 +104,7 @@ def test_a_tuned_run_exports_c_that_replays_its_closed_loop(config: str, tmp_pat
     assert 0 < samples <= expected
     assert largest <= bound(problem)
 
-    # the vectors are the run's closed loop: its recorded traces (9 significant digits)
+    # the vectors are the run's closed loop: its recorded traces
     data = vectors(folder)
     stems = file_stems(sc.name for sc in problem.scenarios)
     for s, stem in enumerate(stems):
@@ -104,6 +123,16 @@ def test_a_tuned_run_exports_c_that_replays_its_closed_loop(config: str, tmp_pat
             for j, signal in enumerate(problem.controller.measured):
                 np.testing.assert_allclose(data[f"y_{c_identifier(signal)}"][mine],
                                            trace[signal][:n], rtol=1e-8, atol=1e-12)
+
+    if not problem.controller.quanta and not np.any(problem.schedule.noise):
+        # the C controller driven by the run's recorded measurements and references gives
+        # the recorded commands: the code is the controller that was tuned
+        replayed = tmp_path / "recorded"
+        shutil.copytree(folder, replayed)
+        counts = [int((data["scenario"] == s).sum()) for s in range(problem.n_scenarios)]
+        (replayed / "test_vectors.csv").write_text(
+            recorded_vectors(result.run_dir, problem, counts))
+        assert replay(replayed)[1] <= bound(problem)
 
     float_dir = tmp_path / "float"
     tuner.export(result.run_dir, "c", precision="float", out=float_dir)
@@ -176,7 +205,7 @@ def test_a_loop_read_from_a_fis_file_replays_its_explicit_sets(tmp_path: Path) -
     for key in ("inputs", "output", "rules", "tune_rules", "inference", "and", "implication",
                 "defuzzification"):
         tilt.pop(key)
-    tilt["fis"] = str(fis)
+    tilt["from_fis"] = str(fis)
     problem = tuner.build_problem(spec)
     assert problem.controller.loops[1].system.first.is_explicit
     write_export(problem, dict(problem.values), "c", tmp_path / "c")

@@ -215,11 +215,13 @@ def read_journal(path: Path) -> tuple[list[dict[str, Any]], bool]:
 
 
 def write_traces(path: Path, t: np.ndarray, columns: dict[str, np.ndarray]) -> None:
-    """A CSV of time (s) and the named columns, one row per sample."""
+    """A CSV of time (s) and the named columns, one row per sample, every number as the
+    shortest text that reads back to the same double (so a record can be replayed
+    exactly: the exported C controller driven by the recorded measurements)."""
     names = ["t"] + list(columns)
     data = np.column_stack([t] + [np.asarray(c) for c in columns.values()])
     lines = [",".join(names)]
-    lines += [",".join(f"{v:.9g}" for v in row) for row in data]
+    lines += [",".join(map(repr, row.tolist())) for row in data]
     write_text(path, "\n".join(lines) + "\n")
 
 
