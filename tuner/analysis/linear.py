@@ -58,6 +58,7 @@ __all__ = [
     "pid_transfer", "pid_loops", "mixing_matrix", "sampled_plant", "closed_loop_system",
     "loop_transfers", "loop_margins", "frequency_grid", "frequency_data", "check_stability",
     "variations_of", "sample_jacobian", "TIE_OFFSET",
+    "LoopFrequency", "closed_loop_unstable", "loop_frequencies",
 ]
 
 #: Distance from the unit circle within which a mode counts as marginal.
@@ -695,3 +696,107 @@ def check_stability(problem: LoopModel, values: dict[str, float],
                 raise  # the nominal plant must have its operating point
             undetermined.append((params, exc.message))
     return StabilityCheck(tuple(variants), tuple(undetermined))
+
+
+# --- frequency responses --------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LoopFrequency:
+    """One PID loop's frequency responses, broken at its output with the others closed.
+
+    Attributes
+    ----------
+    margins
+        Its margins (`loop_margins`).
+    omega
+        ``(N,)`` frequencies of the responses below, rad/s (`frequency_grid` with N points).
+    loop
+        ``(N,)`` loop transfer ``L_j(e^{j w dt})`` (complex).
+    sensitivity, complementary
+        ``(N,)`` ``S_j = 1 / (1 + L_j)`` and ``T_j = L_j / (1 + L_j)`` (complex).
+    reference
+        ``(N,)`` the closed loop from the loop's reference to its measurement, every loop
+        closed, its setpoint weights included (``u = C_r r - C y``; complex).
+    peak_sensitivity, peak_complementary
+        ``Ms = max |S_j|`` and ``Mt = max |T_j|`` over `frequency_grid`.
+    bandwidth
+        Where ``|reference|`` first falls 3 dB below its value at the grid's lowest
+        frequency, rad/s (log-interpolated between grid points); nan if it never does
+        below the Nyquist frequency.
+    """
+
+    margins: LoopMargins
+    omega: np.ndarray
+    loop: np.ndarray
+    sensitivity: np.ndarray
+    complementary: np.ndarray
+    reference: np.ndarray
+    peak_sensitivity: float
+    peak_complementary: float
+    bandwidth: float
+
+
+def closed_loop_unstable(problem: LoopModel, values: dict[str, float],
+                         lin: Linearisation) -> bool:
+    """Whether the linear sampled closed loop (`closed_loop_system`) has a pole outside
+    the unit circle (by more than `UNIT_CIRCLE`): its loops' margins are then undefined."""
+    poles = closed_loop_system(problem, values, lin).poles()
+    return bool(np.any(np.abs(poles) > 1.0 + UNIT_CIRCLE))
+
+
+def loop_frequencies(problem: LoopModel, values: dict[str, float], lin: Linearisation,
+                     points: int = 400) -> list[LoopFrequency]:
+    """Every PID loop's margins and frequency responses on ``points`` frequencies.
+
+    The peaks and the bandwidth are taken on the full `frequency_grid`, as the margins are.
+    """
+    import control
+
+    dt = problem.controller.dt
+    loops = pid_loops(problem)
+    forward = sampled_plant(problem, values, lin)
+    closed = closed_loop_system(problem, values, lin, forward)
+    tracking = closed * control.append(*[control.ss(control.tf(*loop.reference_transfer(values),
+                                                               dt)) for loop in loops])
+    coarse, omega = frequency_grid(dt, points), frequency_grid(dt)
+    out = []
+    for j, (margins, (c, g)) in enumerate(zip(loop_margins(problem, values, lin),
+                                              loop_transfers(problem, values, lin))):
+        transfer = control.ss(c) * g
+        full = _response(transfer, omega)
+        few = _response(transfer, coarse)
+        out.append(LoopFrequency(
+            margins, coarse, few, 1 / (1 + few), few / (1 + few),
+            _response(tracking[j, j], coarse), float(np.max(np.abs(1 / (1 + full)))),
+            float(np.max(np.abs(full / (1 + full)))),
+            _bandwidth(omega, np.abs(_response(tracking[j, j], omega)))))
+    return out
+
+
+def _response(system: Any, omega: np.ndarray) -> np.ndarray:
+    """``(N,)`` response ``C (zI - A)^-1 B + D`` of a discrete SISO state-space system at
+    ``z = e^{j w dt}``, one batched solve over every frequency (rad/s)."""
+    a, b, c, d = (np.asarray(m, dtype=complex) for m in (system.A, system.B, system.C,
+                                                          system.D))
+    z = np.exp(1j * omega * system.dt)
+    if a.size == 0:
+        return np.full(omega.shape, d[0, 0])
+    resolvent = z[:, None, None] * np.eye(a.shape[0]) - a
+    x = np.linalg.solve(resolvent, np.broadcast_to(b, (omega.size, *b.shape)))
+    return (c @ x)[:, 0, 0] + d[0, 0]
+
+
+def _bandwidth(omega: np.ndarray, magnitude: np.ndarray) -> float:
+    """The first frequency (rad/s) where ``magnitude`` falls 3 dB (a factor sqrt(2)) below
+    its first value, interpolated in log frequency and dB; nan if it never does."""
+    if not np.isfinite(magnitude[0]) or magnitude[0] == 0:
+        return np.nan
+    with np.errstate(divide="ignore"):
+        db = 20 * np.log10(magnitude / magnitude[0])
+    level = -10 * np.log10(2.0)
+    below = np.flatnonzero(db < level)
+    if below.size == 0:
+        return np.nan
+    i = below[0]
+    fraction = (level - db[i - 1]) / (db[i] - db[i - 1])
+    return float(10 ** (np.log10(omega[i - 1]) + fraction * np.log10(omega[i] / omega[i - 1])))

@@ -43,7 +43,8 @@ from tuner.records.folder import (SIGN_CONVENTION, Interrupted, append_history, 
                                   write_json, write_text)
 from tuner.records.run_summary import (BaselineEntry, FirstFeasible, RunSummary, SearchRecord,
                                        StabilityRecord)
-from tuner.records.summary import run_summary, write_metrics, write_noise, write_outcome_traces
+from tuner.records.summary import (run_summary, write_frequency, write_metrics, write_noise,
+                                   write_outcome_traces)
 from tuner.report.pages import write_report
 from tuner.spec import Spec, StageSpec, option_names
 from tuner.spec.settings import ExecutorSpec
@@ -215,8 +216,9 @@ def write_records(spec: Spec, problem: Problem, run_dir: Path, outcomes: list[Ou
                   check_lines: list[str], gains: dict[str, float] | None, header: str,
                   spec_text: str | None = None, search: SearchRecord | None = None,
                   gains_file: str | None = None) -> RunSummary:
-    """``spec.yaml``, ``gains.yaml``, ``traces/``, ``metrics.csv``, ``noise.csv`` (when a
-    sensor is noisy), then ``summary.json`` (returned), from which
+    """``spec.yaml``, ``gains.yaml``, ``traces/``, ``frequency/`` (each controller's PID
+    loops' frequency responses), ``metrics.csv``, ``noise.csv`` (when a sensor is noisy),
+    then ``summary.json`` (returned), from which
     ``tuner.report.pages.write_report`` writes the report.
 
     ``spec_text`` is the spec's YAML as the run used it (``write_spec``); ``search`` how
@@ -225,14 +227,16 @@ def write_records(spec: Spec, problem: Problem, run_dir: Path, outcomes: list[Ou
     if gains is not None:
         write_gains(run_dir / "gains.yaml", gains, header + "\n" + SIGN_CONVENTION,
                     problem.controller.parallel_equivalents(gains))
-    traces = [write_outcome_traces(o, run_dir / "traces", tag)
-              for o, tag in zip(outcomes, trace_tags([o.label for o in outcomes]))]
+    tags = trace_tags([o.label for o in outcomes])
+    traces = [write_outcome_traces(o, run_dir / "traces", tag) for o, tag in zip(outcomes, tags)]
+    frequencies = [write_frequency(o, run_dir / "frequency", tag, run_dir)
+                   for o, tag in zip(outcomes, tags)]
     write_metrics(run_dir / "metrics.csv", outcomes)
     write_noise(run_dir / "noise.csv", problem)
     summary = run_summary(problem, outcomes, traces, run_dir,
                           spec_file=str(spec.source.resolve()) if spec.source else None,
                           versions=package_versions(), check=check_lines, search=search,
-                          gains_file=gains_file)
+                          gains_file=gains_file, frequencies=frequencies)
     write_json(run_dir / "summary.json", summary.to_json())
     return summary
 

@@ -13,13 +13,14 @@ as an infinite one.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Literal, Mapping, Union
 
 from tuner.model.evaluation import ConstraintResult, Evaluation
 from tuner.records.folder import plain
 
-__all__ = ["Json", "SignalLayout", "ScenarioLayout", "SearchRange", "RecordedController",
+__all__ = ["Json", "SignalLayout", "ScenarioLayout", "SearchRange", "LoopMarginRecord",
+           "FrequencyRecord", "FREQUENCY_HEADER", "RecordedController",
            "BaselineEntry", "StabilityRecord", "FirstFeasible", "SearchRecord", "RunSummary"]
 
 #: Plain JSON data: what the fuzzy set records, the loop structure records and the LQR ratios
@@ -120,6 +121,92 @@ class SearchRange:
     log: bool
 
 
+#: Columns of a controller's frequency responses, ``frequency/<controller>.csv``: per loop
+#: and frequency ``w`` (rad/s), the loop transfer ``L`` (real and imaginary parts), ``|S|``,
+#: ``|T|`` and ``|R|``, the closed loop from the loop's reference to its measurement.
+FREQUENCY_HEADER = ("loop", "w", "L_re", "L_im", "S_mag", "T_mag", "R_mag")
+
+
+@dataclass(frozen=True)
+class LoopMarginRecord:
+    """One PID loop's margins, broken at its output with the other loops closed, on the
+    linearisation at ``stability.state`` (``tuner.analysis.linear.loop_frequencies``).
+
+    nan where a quantity does not exist: a margin and its crossover when ``L`` never
+    crosses (the margin is then infinite), the bandwidth when ``|R|`` never falls 3 dB.
+
+    Attributes
+    ----------
+    loop, signal
+        The loop and the signal it measures.
+    gain_margin_db
+        Gain margin, dB, at the phase crossover ``phase_crossover`` (rad/s).
+    phase_margin_deg
+        Phase margin, degrees, at the gain crossover ``gain_crossover`` (rad/s).
+    disk_margin
+        Balanced disk margin alpha.
+    peak_sensitivity, peak_complementary
+        ``Ms = max |S|`` and ``Mt = max |T|``.
+    bandwidth
+        -3 dB bandwidth of the closed loop from the loop's reference to its
+        measurement, rad/s.
+    open_loop_unstable
+        Poles of ``L`` outside the unit circle.
+    """
+
+    loop: str
+    signal: str
+    gain_margin_db: float
+    phase_crossover: float
+    phase_margin_deg: float
+    gain_crossover: float
+    disk_margin: float
+    peak_sensitivity: float
+    peak_complementary: float
+    bandwidth: float
+    open_loop_unstable: int
+
+    def to_json(self) -> dict[str, Json]:
+        return plain(vars(self))
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Json]) -> LoopMarginRecord:
+        return cls(data["loop"], data["signal"], open_loop_unstable=int(
+            data["open_loop_unstable"]), **{
+                f.name: _number(data[f.name]) for f in fields(cls)
+                if f.name not in ("loop", "signal", "open_loop_unstable")})
+
+
+@dataclass(frozen=True)
+class FrequencyRecord:
+    """A controller's loop margins and where its frequency responses are.
+
+    Attributes
+    ----------
+    loops
+        Each PID loop's margins (none when ``reason`` says why).
+    file
+        Its frequency responses (`FREQUENCY_HEADER`), relative to the run folder; None
+        without margins.
+    reason
+        Why it has no margins: ``undefined (closed loop unstable)``, or ``not available:
+        ...`` (a fuzzy loop, no equilibrium at the operating state); None when it has them.
+    """
+
+    loops: tuple[LoopMarginRecord, ...] = ()
+    file: str | None = None
+    reason: str | None = None
+
+    def to_json(self) -> dict[str, Json]:
+        return {"loops": [m.to_json() for m in self.loops], "file": self.file,
+                "reason": self.reason}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Json]) -> FrequencyRecord:
+        return cls(tuple(LoopMarginRecord.from_json(m) for m in data["loops"]),
+                   data["file"], data["reason"])
+
+
 @dataclass(frozen=True)
 class RecordedController:
     """One controller of a run: its evaluation and where its records are.
@@ -137,6 +224,9 @@ class RecordedController:
     loops
         Loop -> its structure beyond its parameters (``tuner.records.summary.loop_records``);
         empty in records written before it was kept.
+    frequency
+        Its loops' margins and frequency responses; None in records written before they
+        were kept.
     """
 
     evaluation: Evaluation
@@ -144,6 +234,7 @@ class RecordedController:
     search_ranges: dict[str, SearchRange]
     fuzzy: dict[str, Json]
     loops: dict[str, dict[str, Json]] = field(default_factory=dict)
+    frequency: FrequencyRecord | None = None
 
     @property
     def label(self) -> str:
@@ -161,7 +252,8 @@ class RecordedController:
                       "traces": self.traces,
                       "search_ranges": {n: {"low": r.low, "high": r.high, "log": r.log}
                                         for n, r in self.search_ranges.items()},
-                      "fuzzy": self.fuzzy, "loops": self.loops})
+                      "fuzzy": self.fuzzy, "loops": self.loops,
+                      "frequency": None if self.frequency is None else self.frequency.to_json()})
 
     @classmethod
     def from_json(cls, data: Mapping[str, Json]) -> RecordedController:
@@ -182,7 +274,9 @@ class RecordedController:
         return cls(evaluation, dict(data["traces"]),
                    {n: SearchRange(float(r["low"]), float(r["high"]), bool(r["log"]))
                     for n, r in data["search_ranges"].items()},
-                   dict(data["fuzzy"]), dict(data.get("loops") or {}))
+                   dict(data["fuzzy"]), dict(data.get("loops") or {}),
+                   None if data.get("frequency") is None
+                   else FrequencyRecord.from_json(data["frequency"]))
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,8 @@ import numpy as np
 
 from tuner.errors import SpecError
 from tuner.records.folder import read_journal
-from tuner.records.run_summary import RecordedController, RunSummary, ScenarioLayout
+from tuner.records.run_summary import (FREQUENCY_HEADER, RecordedController, RunSummary,
+                                       ScenarioLayout)
 from tuner.spec.safe_yaml import parse
 
 __all__ = ["ControllerRecord", "RunRecord", "Comparison", "read_run", "compare_runs",
@@ -46,6 +47,9 @@ class ControllerRecord:
     traces
         Per scenario, every trace column (time ``t`` in s, states, inputs,
         ``<signal>_ref``) by name.
+    frequency
+        Per PID loop with margins, its frequency responses by column of
+        `tuner.records.run_summary.FREQUENCY_HEADER` (``w`` in rad/s) but ``loop``.
     """
 
     label: str
@@ -53,6 +57,7 @@ class ControllerRecord:
     summary: RecordedController
     metrics: dict[tuple[str, str, str], float]
     traces: dict[str, dict[str, np.ndarray]]
+    frequency: dict[str, dict[str, np.ndarray]] = dataclasses.field(default_factory=dict)
 
     def failed_at(self, scenario: str) -> float | None:
         """When it fell in ``scenario``, s (None if it stayed up)."""
@@ -324,6 +329,13 @@ _CHANNEL = _ByKey("kind", {
     "response": {**_SIGNAL, "window_start": float, "scale": _Nullable(float), "band": float,
                  "reference": _Nullable(str)},
     "input": {**_SIGNAL, "limits": (_Nullable(float), _Nullable(float))}})
+_MARGINS = {"loop": str, "signal": str, "open_loop_unstable": int,
+            **{key: _Nullable(float) for key in (
+                "gain_margin_db", "phase_crossover", "phase_margin_deg", "gain_crossover",
+                "disk_margin", "peak_sensitivity", "peak_complementary", "bandwidth")}}
+_FREQUENCY = _Where({"loops": [_MARGINS], "file": _Nullable(str), "reason": _Nullable(str)},
+                    lambda f: (f["reason"] is None) == (f["file"] is not None),
+                    "a file of responses, or a reason (not both)")
 _CONTROLLER = {"label": str, "feasible": bool, "loss": _Nullable(float),
                "cost": _Optional(_Nullable(float)), "fell": _Optional(bool),
                "failed_at": _Map(_Nullable(float)), "parameters": _Map(float),
@@ -334,7 +346,8 @@ _CONTROLLER = {"label": str, "feasible": bool, "loss": _Nullable(float),
                                 "relative_margin": _Optional(_Nullable(float)), "pass": bool}],
                "traces": _Map(str),
                "search_ranges": _Map({"low": float, "high": float, "log": bool}),
-               "fuzzy": _Map(_FUZZY), "loops": _Optional(_Map(_Map(object)))}
+               "fuzzy": _Map(_FUZZY), "loops": _Optional(_Map(_Map(object))),
+               "frequency": _Optional(_Nullable(_FREQUENCY))}
 _BASELINE = _ByKey("scored", {
     True: {"method": _Optional(str), "label": str, "lines": [str], "stability": [str],
            "gains_file": str, "command": str},
@@ -377,7 +390,8 @@ _ROBUST = {"samples": int, "seed": int, "parameters": _Map(object),
 
 def _check_consistent(summary: dict[str, Any], file: Path) -> None:
     """What the shapes cannot say: every controller has a fall time and a trace file
-    inside the run folder for every scenario."""
+    inside the run folder for every scenario, and its frequency responses' file is inside
+    it too."""
     names = [sc["name"] for sc in summary["scenarios"]]
     for i, c in enumerate(summary["controllers"]):
         for key in ("failed_at", "traces"):
@@ -385,12 +399,14 @@ def _check_consistent(summary: dict[str, Any], file: Path) -> None:
             if missing:
                 raise SpecError(str(file), f"controllers[{i}].{key}: no entry for scenario "
                                            f"{_short(missing[0])}")
-        for name in names:
-            trace = c["traces"][name]
-            if "\0" in trace or not (file.parent / trace).resolve().is_relative_to(
+        inside = [(f"controllers[{i}].traces", c["traces"][name]) for name in names]
+        if (c.get("frequency") or {}).get("file") is not None:
+            inside.append((f"controllers[{i}].frequency.file", c["frequency"]["file"]))
+        for where, record in inside:
+            if "\0" in record or not (file.parent / record).resolve().is_relative_to(
                     file.parent.resolve()):
-                raise SpecError(str(file), f"controllers[{i}].traces: "
-                                           f"{_short(trace)} is not inside the run folder")
+                raise SpecError(str(file), f"{where}: {_short(record)} is not inside the "
+                                           "run folder")
 
 
 def _controllers(run: RunRecord,
@@ -412,8 +428,40 @@ def _controllers(run: RunRecord,
     signals = {sc.name: ["t"] + [ch.signal for ch in sc.signals] for sc in scenarios}
     return [ControllerRecord(entry.label, run, entry, metrics.get(entry.label, {}),
                              {scenario: _read_trace(run.path / entry.traces[scenario], columns)
-                              for scenario, columns in signals.items()})
+                              for scenario, columns in signals.items()},
+                             _read_frequency(run.path, entry))
             for entry in run.summary.controllers]
+
+
+def _read_frequency(folder: Path, entry: RecordedController) -> dict[str, dict[str, np.ndarray]]:
+    """A controller's frequency responses (`FREQUENCY_HEADER`) by loop, none without a
+    file; SpecError naming the file unless it has the header and, for every loop with
+    margins, at least two rows of numbers (finite frequencies, increasing)."""
+    if entry.frequency is None or entry.frequency.file is None:
+        return {}
+    path = folder / entry.frequency.file
+    rows = list(csv.reader(io.StringIO(_read_text(path), newline="")))
+    if not rows or tuple(rows[0]) != FREQUENCY_HEADER:
+        raise SpecError(str(path), "line 1: expected the header " + ",".join(FREQUENCY_HEADER))
+    columns: dict[str, list[list[float]]] = {}
+    for n, row in enumerate(rows[1:], 2):
+        try:
+            loop, *numbers = row
+            if len(numbers) != len(FREQUENCY_HEADER) - 1:
+                raise ValueError
+            columns.setdefault(loop, []).append([float(v) for v in numbers])
+        except ValueError:
+            raise SpecError(str(path), f"line {n}: expected a loop and "
+                                       f"{len(FREQUENCY_HEADER) - 1} numbers") from None
+    out = {}
+    for m in entry.frequency.loops:
+        data = np.array(columns.get(m.loop, []))
+        if (data.shape[0] < 2 or not np.all(np.isfinite(data[:, 0]))
+                or np.any(np.diff(data[:, 0]) <= 0)):
+            raise SpecError(str(path), f"loop {_short(m.loop)}: expected at least two rows, "
+                                       "at increasing finite frequencies")
+        out[m.loop] = {name: data[:, k] for k, name in enumerate(FREQUENCY_HEADER[1:])}
+    return out
 
 
 def _read_trace(path: Path, columns: list[str]) -> dict[str, np.ndarray]:

@@ -5,8 +5,9 @@
 - ``scenarios``: per scenario its name, duration (s) and every signal the metrics
   read (``kind`` response or input, its unit, the window start in s, scale, band,
   input limits, the trace column of its reference, and its bounds);
-- per controller: its trace files, its search ranges and, for fuzzy loops, every
-  set's shape parameters and the rule table;
+- per controller: its trace files, its search ranges, for fuzzy loops every set's
+  shape parameters and the rule table, and for PID loops their margins and the file of
+  their frequency responses (`write_frequency`);
 - ``search_start``: the fuzzy loops where the search began (a tuning run only);
 
 and write ``metrics.csv``, every report metric of every controller with ``inf``
@@ -25,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from tuner.analysis.linear import (closed_loop_unstable, linearise, loop_frequencies,
+                                   operating_state)
+from tuner.controllers.pid import PIDLoop
 from tuner.plants.contract import output_names, units as signal_units
 from tuner.controllers.fuzzy.loop import VARIABLES, FuzzyLoop
 from tuner.errors import SpecError
@@ -34,12 +38,13 @@ from tuner.problem.build import build
 from tuner.records.filenames import file_stems
 from tuner.records.runs import METRICS_HEADER
 from tuner.records.folder import plain, write_csv, write_text, write_traces
-from tuner.records.run_summary import (RecordedController, RunSummary, ScenarioLayout, SearchRange,
-                                       SearchRecord, SignalLayout)
+from tuner.records.run_summary import (FREQUENCY_HEADER, FrequencyRecord, LoopMarginRecord,
+                                       RecordedController, RunSummary, ScenarioLayout,
+                                       SearchRange, SearchRecord, SignalLayout)
 from tuner.spec import Spec, load_text, read_gains_file
 
-__all__ = ["run_summary", "write_metrics", "write_noise", "write_outcome_traces", "load_run",
-           "NOISE_HEADER"]
+__all__ = ["run_summary", "write_metrics", "write_noise", "write_outcome_traces",
+           "write_frequency", "load_run", "NOISE_HEADER"]
 
 #: Columns of ``noise.csv`` (`write_noise`): one row per scenario, random signal and time.
 NOISE_HEADER = ["scenario", "signal", "kind", "t", "value"]
@@ -50,7 +55,8 @@ NOISE_HEADER = ["scenario", "signal", "kind", "t", "value"]
 def run_summary(problem: Problem, outcomes: list[Outcome], traces: list[list[Path]],
                 run_dir: Path, *, spec_file: str | None, versions: dict[str, str],
                 check: list[str], search: SearchRecord | None = None,
-                gains_file: str | None = None) -> RunSummary:
+                gains_file: str | None = None,
+                frequencies: list[FrequencyRecord] | None = None) -> RunSummary:
     """The `RunSummary` of a run that scored ``outcomes`` (a search's when ``search`` is
     given, else an evaluation's of ``gains_file``).
 
@@ -72,6 +78,8 @@ def run_summary(problem: Problem, outcomes: list[Outcome], traces: list[list[Pat
         The spec file as given (resolved), the package versions, the feasibility findings.
     search, gains_file
         How the search went, or the gains file evaluated.
+    frequencies
+        Per outcome, its margins (as ``write_frequency`` returns); None: not recorded.
     """
     controllers = tuple(
         RecordedController(
@@ -79,8 +87,10 @@ def run_summary(problem: Problem, outcomes: list[Outcome], traces: list[list[Pat
             {sc.name: str(path.relative_to(run_dir))
              for sc, path in zip(problem.scenarios, paths)},
             {p.name: SearchRange(p.low, p.high, p.log) for p in outcome.problem.space.parameters},
-            fuzzy_records(outcome.problem, outcome.values), loop_records(outcome.problem))
-        for outcome, paths in zip(outcomes, traces))
+            fuzzy_records(outcome.problem, outcome.values), loop_records(outcome.problem),
+            frequency)
+        for outcome, paths, frequency in zip(outcomes, traces,
+                                             frequencies or [None] * len(outcomes)))
     start = {"fuzzy": fuzzy_records(problem, problem.values)} if search is not None else None
     return RunSummary(run_dir.name, problem.name, _layout(problem), controllers, spec_file,
                       versions, problem.backend, tuple(check), start,
@@ -200,6 +210,41 @@ def write_outcome_traces(outcome: Outcome, folder: Path, tag: str) -> list[Path]
         write_traces(path, outcome.trace.t[:end], columns)
         paths.append(path)
     return paths
+
+
+def write_frequency(outcome: Outcome, folder: Path, tag: str, run_dir: Path) -> FrequencyRecord:
+    """Its PID loops' margins, and their frequency responses in ``<folder>/<tag>.csv``
+    (`FREQUENCY_HEADER`; the path is recorded relative to ``run_dir``).
+
+    On the plant linearised at ``stability.state``, each loop broken at its output with
+    the others closed (``tuner.analysis.linear.loop_frequencies``). No margins, and why,
+    when a loop is fuzzy, the plant has no equilibrium there, or the closed loop is
+    unstable.
+    """
+    problem, values = outcome.problem, outcome.values
+    if not all(isinstance(loop, PIDLoop) for loop in problem.controller.loops):
+        return FrequencyRecord(reason="not available: fuzzy loop")
+    try:
+        lin = linearise(problem, operating_state(problem))
+    except SpecError as exc:
+        return FrequencyRecord(reason=f"not available: {exc.message}")
+    if closed_loop_unstable(problem, values, lin):
+        return FrequencyRecord(reason="undefined (closed loop unstable)")
+    found = loop_frequencies(problem, values, lin)
+    rows = [[f.margins.loop, float(w), float(v.real), float(v.imag), float(abs(s)),
+             float(abs(t)), float(abs(r))]
+            for f in found
+            for w, v, s, t, r in zip(f.omega, f.loop, f.sensitivity, f.complementary,
+                                     f.reference)]
+    path = folder / f"{tag}.csv"
+    write_csv(path, list(FREQUENCY_HEADER), rows)
+    margins = tuple(
+        LoopMarginRecord(f.margins.loop, measured, 20 * np.log10(f.margins.gain_margin),
+                         f.margins.phase_crossover, f.margins.phase_margin,
+                         f.margins.gain_crossover, f.margins.disk_margin, f.peak_sensitivity,
+                         f.peak_complementary, f.bandwidth, f.margins.open_loop_unstable)
+        for f, measured in zip(found, problem.controller.measured))
+    return FrequencyRecord(margins, str(path.relative_to(run_dir)))
 
 
 def write_noise(path: Path, problem: Problem) -> bool:
