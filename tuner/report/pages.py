@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import math
 from pathlib import Path
+from typing import Callable
 
 from tuner.objectives.metrics import METRICS, reported
 from tuner.report import plots
@@ -22,7 +23,7 @@ from tuner.errors import SpecError
 from tuner.records.filenames import file_stems
 from tuner.report.html import html_page
 from tuner.records.folder import write_bytes, write_text
-from tuner.records.run_summary import BaselineEntry, ScenarioLayout, SearchRange
+from tuner.records.run_summary import BaselineEntry, LoopMarginRecord, ScenarioLayout, SearchRange
 from tuner.records.runs import Comparison, ControllerRecord, RunRecord, compare_runs
 
 __all__ = ["report_blocks", "write_report", "write_document", "format_value", "percent"]
@@ -120,6 +121,7 @@ def report_blocks(comparison: Comparison) -> list[Block]:
                           functools.partial(plots.png, plots.responses, comparison, index))]
         blocks += _scenario_tables(sc, controllers, long)
     blocks += _constraints_table(comparison)
+    blocks += _margins_blocks(comparison)
     for run in comparison.runs:
         if run.summary.search is not None and run.summary.search.stability.lines:
             blocks += [Heading(2, "Linear stability of the tuned controller"
@@ -351,6 +353,75 @@ def _constraints_table(comparison: Comparison) -> list[Block]:
                       "minus value, in the metric's unit; negative: violated)."),
             Table(("Constraint", "Bound", *(literal(c.label) for c in comparison.controllers)),
                   rows)]
+
+
+#: The margins table's rows: label, and the cell of a loop's recorded margins.
+_MARGIN_ROWS: tuple[tuple[str, Callable[[LoopMarginRecord], str]], ...] = (
+    ("Gain margin (dB)", lambda m: _crossing(m.gain_margin_db, m.phase_crossover)),
+    ("at the phase crossover (rad/s)", lambda m: _crossing(m.phase_crossover,
+                                                           m.phase_crossover, "none")),
+    ("Phase margin (°)", lambda m: _crossing(m.phase_margin_deg, m.gain_crossover)),
+    ("at the gain crossover (rad/s)", lambda m: _crossing(m.gain_crossover, m.gain_crossover,
+                                                          "none")),
+    ("Disk margin α", lambda m: format_value(m.disk_margin)),
+    ("Ms = max |S|", lambda m: format_value(m.peak_sensitivity)),
+    ("Mt = max |T|", lambda m: format_value(m.peak_complementary)),
+    ("Bandwidth, reference to measurement (rad/s)",
+     lambda m: "none below π/dt" if math.isnan(m.bandwidth) else format_value(m.bandwidth)),
+    ("Poles of L outside the unit circle", lambda m: str(m.open_loop_unstable)),
+)
+
+
+def _crossing(value: float, crossover: float, none: str = "∞") -> str:
+    """A margin or crossover frequency; ``none`` when the loop never crosses (nan)."""
+    return none if math.isnan(crossover) else format_value(value)
+
+
+def _margins_blocks(comparison: Comparison) -> list[Block]:
+    """The loops' margins side by side, a column per controller, and per loop its Bode
+    and Nyquist figures."""
+    controllers = comparison.controllers
+    recorded = [c.summary.frequency for c in controllers]
+    if all(f is None for f in recorded):
+        return []
+    loops = list(dict.fromkeys([loop for c in controllers for loop in c.summary.loops]
+                               + [m.loop for f in recorded if f is not None for m in f.loops]))
+    rows = []
+    for loop in loops:
+        for label, cell in _MARGIN_ROWS:
+            cells = []
+            for c, f in zip(controllers, recorded):
+                found = [m for m in f.loops if m.loop == loop] if f is not None else []
+                if found:
+                    cells.append(cell(found[0]))
+                elif f is not None and f.reason is not None and loop in c.summary.loops:
+                    cells.append(literal(f.reason))
+                else:
+                    cells.append("not recorded" if f is None and loop in c.summary.loops
+                                 else "")
+            rows.append((literal(loop), label, *cells))
+    out: list[Block] = [
+        Heading(2, "Margins"),
+        Paragraph("Each PID loop of each controller on the plant linearised at the spec's "
+                  "`stability.state`, broken at the loop's output with the other loops "
+                  "closed (L = C G): the gain and phase margins at their crossovers, the "
+                  "balanced disk margin, the peaks of the sensitivity S = 1/(1 + L) and of "
+                  "T = L/(1 + L), and the -3 dB bandwidth of the closed loop from the loop's "
+                  "reference to its measurement. An unstable closed loop has no margins; a "
+                  "fuzzy loop has no transfer function."),
+        Table(("Loop", "Quantity", *(literal(c.label) for c in controllers)), tuple(rows))]
+    names = plots.frequency_loops(comparison)
+    for loop, stem in zip(names, file_stems(names)):
+        out += [Figure(f"bode_{stem}", f"Loop {literal(loop)}: Bode magnitude and phase of L "
+                       "(bars: the gain margin at the phase crossover, the phase margin at "
+                       "the gain crossover), |S| and |T|, and the closed loop from the "
+                       "reference (dot: its -3 dB bandwidth), a colour per controller.",
+                       functools.partial(plots.png, plots.bode, comparison, loop)),
+                Figure(f"nyquist_{stem}", f"Loop {literal(loop)}: Nyquist curve of L with the "
+                       "unit circle and -1; dotted, the circle of radius 1/Ms around -1 each "
+                       "controller's curve touches.",
+                       functools.partial(plots.png, plots.nyquist, comparison, loop))]
+    return out
 
 
 def _robust_blocks(comparison: Comparison) -> list[Block]:

@@ -19,13 +19,14 @@ import numpy as np
 from tuner.controllers.fuzzy.inference import membership
 from tuner.objectives.specs import FALLEN, INFEASIBLE
 from tuner.report.document import literal, plain_text
-from tuner.records.run_summary import ScenarioLayout, SignalLayout
-from tuner.records.runs import Comparison
+from tuner.records.run_summary import LoopMarginRecord, ScenarioLayout, SignalLayout
+from tuner.records.runs import Comparison, ControllerRecord
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure as MplFigure
 
-__all__ = ["png", "colour", "drawn_signals", "responses", "convergence", "memberships", "rules"]
+__all__ = ["png", "colour", "drawn_signals", "responses", "convergence", "memberships", "rules",
+           "frequency_loops", "bode", "nyquist"]
 
 _DPI = 100
 _START_COLOUR = "0.45"  # the search's start, when no controller has its sets
@@ -422,4 +423,105 @@ def rules(comparison: Comparison, loop: str) -> MplFigure:
         ax.set_xlabel("e")
         ax.set_ylabel("de")
         ax.set_title(title, fontsize=9)
+    return figure
+
+
+# --- frequency responses --------------------------------------------------------------
+
+def frequency_loops(comparison: Comparison) -> list[str]:
+    """The loops that some controller of the comparison has frequency responses of."""
+    return list(dict.fromkeys(loop for c in comparison.controllers for loop in c.frequency))
+
+
+def _margins_of(c: ControllerRecord, loop: str) -> LoopMarginRecord:
+    """The controller's recorded margins of ``loop``."""
+    return next(m for m in c.summary.frequency.loops if m.loop == loop)
+
+
+def _at(w: np.ndarray, values: np.ndarray, frequency: float) -> float:
+    """``values`` at ``frequency`` (rad/s), interpolated in log frequency."""
+    return float(np.interp(np.log10(frequency), np.log10(w), values))
+
+
+def bode(comparison: Comparison, loop: str) -> MplFigure:
+    """Loop ``loop``'s responses against frequency, one colour per controller: the Bode
+    magnitude and phase of ``L`` with the gain margin (a bar from ``|L|`` up to 0 dB at
+    the phase crossover) and the phase margin (a bar from -180° to the phase at the gain
+    crossover); ``|S|`` (solid) and ``|T|`` (dashed); the closed loop from the loop's
+    reference to its measurement, a dot at its -3 dB bandwidth."""
+    margins = (0.85, 0.15, 0.35, 0.5)
+    figure = _figure(8.0, 0.85 + 1.9 * 4, margins, hspace=0.15)
+    magnitude, phase, peaks, tracking = figure.subplots(4, 1, sharex=True)
+    for i, c in enumerate(comparison.controllers):
+        if loop not in c.frequency:
+            continue
+        data, m, style = c.frequency[loop], _margins_of(c, loop), {"color": colour(i)}
+        w = data["w"]
+        transfer = data["L_re"] + 1j * data["L_im"]
+        with np.errstate(divide="ignore"):
+            gain = 20 * np.log10(np.abs(transfer))
+            sensitivity, complementary, closed = (20 * np.log10(data[k])
+                                                  for k in ("S_mag", "T_mag", "R_mag"))
+        angle = np.degrees(np.unwrap(np.angle(transfer)))
+        if math.isfinite(m.gain_crossover):   # the phase at the gain crossover in (-360, 0]
+            angle -= 360.0 * np.ceil(_at(w, angle, m.gain_crossover) / 360.0)
+        magnitude.semilogx(w, gain, linewidth=1.4, label=_text(c.label), **style)
+        phase.semilogx(w, angle, linewidth=1.4, **style)
+        peaks.semilogx(w, sensitivity, linewidth=1.4, **style)
+        peaks.semilogx(w, complementary, linewidth=1.2, linestyle="--", **style)
+        tracking.semilogx(w, closed, linewidth=1.4, **style)
+        if math.isfinite(m.phase_crossover) and math.isfinite(m.gain_margin_db):
+            magnitude.plot([m.phase_crossover] * 2, [-m.gain_margin_db, 0.0], linewidth=2.5,
+                           marker="o", markersize=3, alpha=0.7, **style)
+        if math.isfinite(m.gain_crossover) and math.isfinite(m.phase_margin_deg):
+            phase.plot([m.gain_crossover] * 2, [-180.0, -180.0 + m.phase_margin_deg],
+                       linewidth=2.5, marker="o", markersize=3, alpha=0.7, **style)
+        if math.isfinite(m.bandwidth):
+            tracking.plot([m.bandwidth], [closed[0] - 10 * np.log10(2.0)], "o", markersize=5,
+                          **style)
+    magnitude.axhline(0.0, color="0.4", linewidth=0.8)
+    phase.axhline(-180.0, color="0.4", linewidth=0.8)
+    peaks.axhline(0.0, color="0.4", linewidth=0.8)
+    for ax, label in ((magnitude, "|L| (dB)"), (phase, "phase of L (°)"),
+                      (peaks, "|S| solid, |T| dashed (dB)"),
+                      (tracking, "|R|, reference to\nmeasurement (dB)")):
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(True, which="major", alpha=0.3)
+    for ax in (magnitude, peaks, tracking):
+        low, high = ax.get_ylim()
+        ax.set_ylim(max(low, -80.0), min(high, 60.0))
+    tracking.set_xlabel("frequency (rad/s)")
+    _legend_above(figure, margins, _text(f"loop {loop}: L = C G, the other loops closed"),
+                  hspace=0.15)
+    return figure
+
+
+def nyquist(comparison: Comparison, loop: str) -> MplFigure:
+    """The Nyquist curve of loop ``loop``'s ``L`` (positive frequencies), one colour per
+    controller, with the unit circle, the critical point -1 and, dotted around -1 in
+    each controller's colour, the circle of radius ``1/Ms`` that the curve touches."""
+    margins = (0.75, 0.2, 0.35, 0.6)
+    figure = _figure(6.0, 5.4, margins)
+    ax = figure.subplots()
+    circle = np.exp(1j * np.linspace(0.0, 2 * np.pi, 361))
+    ax.plot(circle.real, circle.imag, color="0.6", linewidth=0.8, label="unit circle")
+    for i, c in enumerate(comparison.controllers):
+        if loop not in c.frequency:
+            continue
+        data, m = c.frequency[loop], _margins_of(c, loop)
+        ax.plot(data["L_re"], data["L_im"], color=colour(i), linewidth=1.4,
+                label=_text(c.label))
+        if math.isfinite(m.peak_sensitivity):
+            disk = -1.0 + circle / m.peak_sensitivity
+            ax.plot(disk.real, disk.imag, color=colour(i), linestyle=":", linewidth=1.2)
+    ax.plot([-1.0], [0.0], "+", color="black", markersize=10, markeredgewidth=1.5,
+            label="-1")
+    ax.set_xlim(-3.0, 1.5)
+    ax.set_ylim(-2.5, 1.5)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.grid(True, alpha=0.3)
+    _legend_above(figure, margins, _text(f"loop {loop}: Nyquist curve of L (dotted: radius "
+                                         "1/Ms around -1)"))
     return figure
