@@ -3,6 +3,7 @@ and helpers that run the command line (plain values and functions; fixtures are 
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -18,10 +19,21 @@ import yaml
 
 from tuner.maths.ops import Ops
 from tuner.plants import plugins
+from tuner.records.filenames import file_stems
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "balancing_robot_pid.yaml"
 PAPER_GAINS = ROOT / "configs" / "gains" / "nasir2011_paper.yaml"
+
+
+def margin_figures(*runs: Path) -> list[str]:
+    """The Bode and Nyquist figure files a report of ``runs`` draws: two per loop that
+    some controller has margins of (none where every closed loop is unstable)."""
+    loops = list(dict.fromkeys(
+        m["loop"] for run in runs
+        for c in json.loads((run / "summary.json").read_text())["controllers"]
+        for m in (c.get("frequency") or {}).get("loops", [])))
+    return [f"{kind}_{stem}.png" for stem in file_stems(loops) for kind in ("bode", "nyquist")]
 
 
 def small_spec(tmp_path: Path, file: str = "spec.yaml", **changes: object) -> Path:

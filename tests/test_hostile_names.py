@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from support import ThirdOrder
+from support import ThirdOrder, margin_figures
 from hypothesis import given, strategies as st
 
 from tuner import plants
@@ -151,9 +151,12 @@ def test_every_file_lands_in_the_run_folder_and_none_is_overwritten(hostile) -> 
     assert len([p for p in written if p.parent == run.parent]) == 1  # the spec beside it
     traces = sorted((run / "traces").iterdir())
     figures = sorted((run / "figures").iterdir())
+    frequency = sorted((run / "frequency").iterdir())
     assert len(traces) == len(LABELS) * len(SCENARIOS)
-    assert len(figures) == len(SCENARIOS)  # a response figure per scenario
-    for path in traces + figures:
+    assert len(frequency) == len(LABELS)  # each controller's loop responses
+    # a response figure per scenario, a Bode and a Nyquist figure per loop
+    assert len(figures) == len(SCENARIOS) + len(margin_figures(run))
+    for path in traces + figures + frequency:
         assert re.fullmatch(r"[a-z0-9_-]+\.(csv|png)", path.name) and len(path.name) < 100
     # each trace file holds its own controller's input, so none overwrote another
     summary = json.loads((run / "summary.json").read_text())

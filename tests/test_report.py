@@ -67,15 +67,17 @@ def test_tune_writes_a_self_contained_report_with_its_figures(runs) -> None:
     run, _ = runs
     page = (run / "report.html").read_text()
     pictures = images(page)
-    # two scenarios and the convergence plot, each a real picture with ink on it
-    assert len(pictures) == 3
+    # two scenarios and the convergence plot (and the loops' margins, with a stable
+    # controller), each a real picture with ink on it
+    assert len(pictures) == 3 + len(support.margin_figures(run))
     for picture in pictures:
         assert picture.format == "PNG" and min(picture.size) > 200
         assert np.asarray(picture.convert("L")).std() > 10
     assert not re.search(r'(src|href)="(?!data:|#)', page)  # no external resource
     assert "http://" not in page and "https://" not in page
     names = sorted(p.name for p in (run / "figures").iterdir())
-    assert names == ["convergence.png", "responses_recover.png", "responses_step.png"]
+    assert names == sorted(["convergence.png", "responses_recover.png", "responses_step.png"]
+                           + support.margin_figures(run))
     markdown = (run / "report.md").read_text()
     for name in names:
         assert f"(figures/{name})" in markdown
@@ -116,7 +118,8 @@ def test_report_reads_only_the_records(runs, tmp_path: Path, monkeypatch) -> Non
     assert main(["report", str(copy)]) == 0
     again = (copy / "report.md").read_text()
     assert again == (run / "report.md").read_text()
-    assert len(images((copy / "report.html").read_text())) == 3
+    assert len(images((copy / "report.html").read_text())) == 3 + len(
+        support.margin_figures(run))
 
 
 def test_tables_write_no_signed_zero() -> None:
@@ -135,7 +138,7 @@ def test_compare_sets_runs_side_by_side(runs, tmp_path: Path) -> None:
     assert (f"| Specification | Bound | paper (Ziegler-Nichols) | tuned ({first.name}) | "
             f"tuned ({second.name}) |") in markdown
     page = (out / "report.html").read_text()
-    assert len(images(page)) == 3
+    assert len(images(page)) == 3 + len(support.margin_figures(first, second))
     assert markdown.count("- Run id:") == 2
     # runs of one spec are told apart by their folders in the contents, too
     contents = re.findall(r"<li><a href=\"#[^\"]*\">(.*?)</a></li>", page)
@@ -283,7 +286,8 @@ def test_every_shipped_config_produces_a_report(config: Path, tmp_path: Path) ->
     long = "<details>" in page
     assert long == config.stem.startswith("double_pendulum")
     # a figure per scenario, the convergence, and the sets and rules of each fuzzy loop
-    assert len(pictures) == (1 + long) * len(summary["scenarios"]) + searched + 2 * len(fuzzy)
+    assert len(pictures) == ((1 + long) * len(summary["scenarios"]) + searched + 2 * len(fuzzy)
+                             + len(support.margin_figures(out)))
     assert all(np.asarray(p.convert("L")).std() > 10 for p in pictures)
 
 

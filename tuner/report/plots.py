@@ -490,6 +490,8 @@ def bode(comparison: Comparison, loop: str) -> MplFigure:
     for ax in (magnitude, peaks, tracking):
         low, high = ax.get_ylim()
         ax.set_ylim(max(low, -80.0), min(high, 60.0))
+    drawn = [c.frequency[loop]["w"] for c in comparison.controllers if loop in c.frequency]
+    tracking.set_xlim(min(w[0] for w in drawn), max(w[-1] for w in drawn))
     tracking.set_xlabel("frequency (rad/s)")
     _legend_above(figure, margins, _text(f"loop {loop}: L = C G, the other loops closed"),
                   hspace=0.15)
