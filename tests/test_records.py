@@ -129,6 +129,7 @@ def test_the_journal_is_whole_lines_and_a_torn_last_line_is_ignored(tmp_path: Pa
 
 def test_clear_records_removes_only_tuners_own_files(tmp_path: Path) -> None:
     ours = ["summary.json", "history.jsonl", "figures/responses.png", "traces/tuned_step.csv",
+            "frequency/tuned.csv",
             "baselines/zn/baseline.json", ".gains.yaml.0a1b2c3d.tmp", "spec.yaml"]
     theirs = ["notes.txt", "figures/sketch.svg", "data/spec.yaml"]
     for name in ours + theirs:

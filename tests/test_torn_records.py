@@ -76,7 +76,9 @@ def fuzzy_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def read_files(run: Path) -> list[str]:
     """The records of ``run`` that the report reads."""
     robust = ["robust.json"] if (run / "robust.json").is_file() else []
-    return [*READ, *robust, *sorted(f"traces/{p.name}" for p in (run / "traces").iterdir())]
+    frequency = sorted(f"frequency/{p.name}" for p in (run / "frequency").glob("*.csv"))
+    return [*READ, *robust, *sorted(f"traces/{p.name}" for p in (run / "traces").iterdir()),
+            *frequency]
 
 
 def report(run: Path, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:

@@ -2,7 +2,7 @@
 
 A run folder holds ``spec.yaml`` (the resolved spec), ``gains.yaml``,
 ``history.jsonl`` (a line per generation), ``summary.json``, ``metrics.csv``,
-``traces/*.csv`` and the report (``report.md``, ``report.html``, ``figures/*.png``);
+``traces/*.csv``, ``frequency/*.csv`` and the report (``report.md``, ``report.html``, ``figures/*.png``);
 `RECORDS` lists every name tuner writes there. All of it is text but the PNGs.
 Non-finite numbers (a settling time that never comes) are written as JSON ``null``.
 
@@ -60,7 +60,7 @@ LOCK = ".tuner.lock"
 RECORDS = (
     "spec.yaml", "input.yaml", "gains.yaml", "best.yaml", "history.jsonl", "checkpoint.json",
     "summary.json", "metrics.csv", "noise.csv", "report.md", "report.html", "figures/*.png",
-    "traces/*.csv", "baselines/*/baseline.json", "baselines/*/gains.yaml", "baseline.json",
+    "traces/*.csv", "frequency/*.csv", "baselines/*/baseline.json", "baselines/*/gains.yaml", "baseline.json",
     "robust.json", "robust_samples.csv", "robust.md", "robust.html", "pareto.csv",
     "pareto.png", "pareto.json", "gains/*.yaml", "export/*.fis", ".*.tmp", "*/.*.tmp",
 )

@@ -436,7 +436,7 @@ def _controllers(run: RunRecord,
 def _read_frequency(folder: Path, entry: RecordedController) -> dict[str, dict[str, np.ndarray]]:
     """A controller's frequency responses (`FREQUENCY_HEADER`) by loop, none without a
     file; SpecError naming the file unless it has the header and, for every loop with
-    margins, at least two rows of numbers (finite frequencies, increasing)."""
+    margins, at least two rows of numbers (finite positive frequencies, increasing)."""
     if entry.frequency is None or entry.frequency.file is None:
         return {}
     path = folder / entry.frequency.file
@@ -456,10 +456,10 @@ def _read_frequency(folder: Path, entry: RecordedController) -> dict[str, dict[s
     out = {}
     for m in entry.frequency.loops:
         data = np.array(columns.get(m.loop, []))
-        if (data.shape[0] < 2 or not np.all(np.isfinite(data[:, 0]))
+        if (data.shape[0] < 2 or not np.all(np.isfinite(data[:, 0]) & (data[:, 0] > 0))
                 or np.any(np.diff(data[:, 0]) <= 0)):
             raise SpecError(str(path), f"loop {_short(m.loop)}: expected at least two rows, "
-                                       "at increasing finite frequencies")
+                                       "at increasing positive frequencies")
         out[m.loop] = {name: data[:, k] for k, name in enumerate(FREQUENCY_HEADER[1:])}
     return out
 

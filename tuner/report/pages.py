@@ -72,8 +72,9 @@ def write_document(blocks: list[Block], out: Path, stem: str) -> Path:
 
 
 def report_blocks(comparison: Comparison) -> list[Block]:
-    """The whole report: verdict, per-scenario plots and tables, constraints,
-    convergence, fuzzy sets and rules, parameters, and how the runs went.
+    """The whole report: verdict, per-scenario plots and tables, constraints, the loops'
+    margins and frequency responses, convergence, fuzzy sets and rules, parameters, and
+    how the runs went.
 
     A long report (more than `LONG` response panels) opens with a summary, the verdict
     as a table and one figure per scenario of the signals with a bound, and keeps every

@@ -458,12 +458,12 @@ def bode(comparison: Comparison, loop: str) -> MplFigure:
         data, m, style = c.frequency[loop], _margins_of(c, loop), {"color": colour(i)}
         w = data["w"]
         transfer = data["L_re"] + 1j * data["L_im"]
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):   # a recorded 0 (or worse)
             gain = 20 * np.log10(np.abs(transfer))
             sensitivity, complementary, closed = (20 * np.log10(data[k])
                                                   for k in ("S_mag", "T_mag", "R_mag"))
         angle = np.degrees(np.unwrap(np.angle(transfer)))
-        if math.isfinite(m.gain_crossover):   # the phase at the gain crossover in (-360, 0]
+        if 0 < m.gain_crossover < math.inf:   # the phase at the gain crossover in (-360, 0]
             angle -= 360.0 * np.ceil(_at(w, angle, m.gain_crossover) / 360.0)
         magnitude.semilogx(w, gain, linewidth=1.4, label=_text(c.label), **style)
         phase.semilogx(w, angle, linewidth=1.4, **style)
@@ -513,7 +513,7 @@ def nyquist(comparison: Comparison, loop: str) -> MplFigure:
         data, m = c.frequency[loop], _margins_of(c, loop)
         ax.plot(data["L_re"], data["L_im"], color=colour(i), linewidth=1.4,
                 label=_text(c.label))
-        if math.isfinite(m.peak_sensitivity):
+        if 0 < m.peak_sensitivity < math.inf:
             disk = -1.0 + circle / m.peak_sensitivity
             ax.plot(disk.real, disk.imag, color=colour(i), linestyle=":", linewidth=1.2)
     ax.plot([-1.0], [0.0], "+", color="black", markersize=10, markeredgewidth=1.5,
