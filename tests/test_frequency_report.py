@@ -16,6 +16,7 @@ from matplotlib.text import Text
 
 import tuner
 from support import ROOT, margin_figures
+from test_baseline_report import linear_spec
 from test_figures import data_points
 from tuner.analysis.linear import linearise, loop_margins, loop_transfers, operating_state
 from tuner.cli import main
@@ -224,3 +225,29 @@ def test_a_fuzzy_loop_has_no_margins(tmp_path: Path) -> None:
     record = write_frequency(outcome, tmp_path / "frequency", "flc", tmp_path)
     assert record.reason == "not available: fuzzy loop" and record.loops == ()
     assert record.file is None and not (tmp_path / "frequency").exists()
+
+
+def test_compare_sets_the_baselines_the_papers_and_the_tuned_margins_side_by_side(
+        runs, tmp_path: Path) -> None:
+    spec = linear_spec(tmp_path)
+    tuned = tmp_path / "tuned"
+    assert main(["tune", str(spec), "--out", str(tuned), "--skip-check", "--quiet"]) in (0, 1)
+    out = tmp_path / "compare"
+    assert main(["compare", str(tuned), str(runs["linear"]), "--out", str(out)]) == 0
+    markdown = (out / "report.md").read_text()
+    recorded = summary(tuned)["controllers"]
+    # the designed baselines, the paper's Ziegler-Nichols gains (evaluated twice: one
+    # column), then the tuned controller
+    labels = [c["label"] for c in recorded]
+    assert labels == ["ZN (ultimate gain)", "convex (Ms 1.4, Mt 1.4)", "Ziegler-Nichols",
+                      "tuned"]
+    header = "| Loop | Quantity | ZN (ultimate gain) | convex (Ms 1.4, Mt 1.4) | " \
+             "Ziegler-Nichols = linear_third_order_zn | tuned |"
+    assert header in markdown
+    row = next(line for line in markdown.splitlines()
+               if line.startswith("| pid | Phase margin (°) |"))
+    cells = [cell.strip() for cell in row.strip("|").split("|")][2:]
+    for cell, c in zip(cells, recorded, strict=True):
+        loops = c["frequency"]["loops"]
+        assert cell == (format_value(loops[0]["phase_margin_deg"]) if loops
+                        else c["frequency"]["reason"])
