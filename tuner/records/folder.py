@@ -2,8 +2,9 @@
 
 A run folder holds ``spec.yaml`` (the resolved spec), ``gains.yaml``,
 ``history.jsonl`` (a line per generation), ``summary.json``, ``metrics.csv``,
-``traces/*.csv``, ``frequency/*.csv`` and the report (``report.md``, ``report.html``, ``figures/*.png``);
-`RECORDS` lists every name tuner writes there. All of it is text but the PNGs.
+``traces/*.csv``, ``frequency/*.csv`` and the report (``report.md``, ``report.html``,
+``figures/*.png``); `RECORDS` lists every name tuner writes there. All of it is text but
+the PNGs.
 Non-finite numbers (a settling time that never comes) are written as JSON ``null``.
 
 - Every command that writes a folder opens it with `open_run`, which holds the
@@ -60,9 +61,9 @@ LOCK = ".tuner.lock"
 RECORDS = (
     "spec.yaml", "input.yaml", "gains.yaml", "best.yaml", "history.jsonl", "checkpoint.json",
     "summary.json", "metrics.csv", "noise.csv", "report.md", "report.html", "figures/*.png",
-    "traces/*.csv", "frequency/*.csv", "baselines/*/baseline.json", "baselines/*/gains.yaml", "baseline.json",
-    "robust.json", "robust_samples.csv", "robust.md", "robust.html", "pareto.csv",
-    "pareto.png", "pareto.json", "gains/*.yaml", "export/*.fis", ".*.tmp", "*/.*.tmp",
+    "traces/*.csv", "frequency/*.csv", "baselines/*/baseline.json", "baselines/*/gains.yaml",
+    "baseline.json", "robust.json", "robust_samples.csv", "robust.md", "robust.html",
+    "pareto.csv", "pareto.png", "pareto.json", "gains/*.yaml", "export/*.fis", ".*.tmp", "*/.*.tmp",
 )
 
 #: The files whose presence makes a folder hold a run's records (`run_records`).

@@ -213,8 +213,9 @@ def write_outcome_traces(outcome: Outcome, folder: Path, tag: str) -> list[Path]
 
 
 def write_frequency(outcome: Outcome, folder: Path, tag: str, run_dir: Path) -> FrequencyRecord:
-    """Its PID loops' margins, and their frequency responses in ``<folder>/<tag>.csv``
-    (`FREQUENCY_HEADER`; the path is recorded relative to ``run_dir``).
+    """The margins of ``outcome``'s PID loops, with their frequency responses written to
+    ``<folder>/<tag>.csv`` (`FREQUENCY_HEADER`; the path is recorded relative to
+    ``run_dir``).
 
     On the plant linearised at ``stability.state``, each loop broken at its output with
     the others closed (``tuner.analysis.linear.loop_frequencies``). No margins, and why,
