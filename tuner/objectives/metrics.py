@@ -96,6 +96,7 @@ __all__ = [
     "peak_error",
     "reported",
     "rise_time",
+    "saturation_thresholds",
     "saturation_time",
     "settling_time",
     "steady_state_error",
@@ -490,6 +491,12 @@ def _threshold(bound: float, side: float) -> float:
     return bound - side * _SATURATION_RTOL * max(1.0, abs(bound))
 
 
+def saturation_thresholds(low: float, high: float) -> tuple[float, float]:
+    """The thresholds of `saturation_time` for limits ``low`` and ``high`` (units of u): a
+    sample is saturated at or below the first, or at or above the second."""
+    return _threshold(low, -1.0), _threshold(high, 1.0)
+
+
 @_quiet
 def saturation_time(
     t: ArrayLike,
@@ -520,7 +527,8 @@ def saturation_time(
     """
     t, u = _traces(t, u)
     hold = t[1] - t[0] if dt_hold is None else float(dt_hold)
-    saturated = (u <= _threshold(low, -1.0)) | (u >= _threshold(high, 1.0))
+    below, above = saturation_thresholds(low, high)
+    saturated = (u <= below) | (u >= above)
     return hold * np.count_nonzero(saturated, axis=1).astype(np.float64)
 
 

@@ -16,13 +16,14 @@ Every loss is finite, so a candidate that falls is a bad candidate, never an err
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from tuner.objectives.metrics import METRICS
 
-__all__ = ["Constraint", "Channel", "Assessment", "assess", "FEASIBLE_CAP"]
+__all__ = ["Constraint", "Channel", "Assessment", "assess", "FEASIBLE_CAP", "MetricSource",
+           "MetricTable", "TraceMetrics", "wanted"]
 
 FEASIBLE_CAP = 1e6
 INFEASIBLE = 1e7
@@ -102,6 +103,58 @@ class Channel:
         return info.function(t, y, r, scale=self.scale, band=self.band)
 
 
+@runtime_checkable
+class MetricSource(Protocol):
+    """Where `assess` reads the metrics of K candidates x S scenarios and their failures.
+
+    Attributes
+    ----------
+    failed_at
+        ``(R,)`` time of each row's failure, s (inf, or any time after its scenario's
+        duration, where it did not fail within it).
+    """
+
+    @property
+    def failed_at(self) -> np.ndarray: ...
+
+    def metric(self, channel: Channel, name: str, dt_hold: float) -> np.ndarray:
+        """Metric ``name`` of ``channel`` for every candidate, ``(K,)``."""
+        ...
+
+
+@dataclass(frozen=True)
+class TraceMetrics:
+    """The metrics of a trace (``tuner.simulation.simulate.Trace``), computed on demand."""
+
+    trace: Any
+
+    @property
+    def failed_at(self) -> np.ndarray:
+        return self.trace.failed_at
+
+    def metric(self, channel: Channel, name: str, dt_hold: float) -> np.ndarray:
+        return channel.metric(name, self.trace, dt_hold)
+
+
+@dataclass(frozen=True)
+class MetricTable:
+    """Metrics computed as the simulation ran (the compiled loop's probes).
+
+    Attributes
+    ----------
+    values
+        ``(scenario, signal, metric) -> (K,)`` values, in the metric's unit.
+    failed_at
+        As in `MetricSource`.
+    """
+
+    values: dict[tuple[str, str, str], np.ndarray]
+    failed_at: np.ndarray
+
+    def metric(self, channel: Channel, name: str, dt_hold: float) -> np.ndarray:
+        return self.values[(channel.scenario, channel.signal, name)]
+
+
 @dataclass(frozen=True)
 class Assessment:
     """Metrics, constraint outcomes and the loss of K candidates.
@@ -149,17 +202,30 @@ class Assessment:
         return np.where(np.isfinite(m) & ~self.fell[:, None], m, -np.inf)
 
 
-def assess(trace: Any, channels: dict[tuple[str, str], Channel],
+def wanted(channels: dict[tuple[str, str], Channel], constraints: tuple[Constraint, ...],
+           cost_terms: tuple[tuple[str, str, str, float], ...],
+           extra_metrics: tuple[str, ...] = ()) -> list[tuple[str, str, str]]:
+    """The ``(scenario, signal, metric)`` that `assess` reads, sorted (arguments as there)."""
+    keys: set[tuple[str, str, str]] = {(c.scenario, c.signal, c.metric) for c in constraints}
+    keys |= {(s, g, m) for s, g, m, _ in cost_terms}
+    for (scenario, signal), channel in channels.items():
+        for name in extra_metrics:
+            if METRICS[name].kind == channel.kind:
+                keys.add((scenario, signal, name))
+    return sorted(keys)
+
+
+def assess(source: MetricSource | Any, channels: dict[tuple[str, str], Channel],
            constraints: tuple[Constraint, ...],
            cost_terms: tuple[tuple[str, str, str, float], ...],
            scenarios: dict[str, tuple[slice, float]], dt_hold: float,
            extra_metrics: tuple[str, ...] = ()) -> Assessment:
-    """Score a batch of traces.
+    """Score a batch of K candidates x S scenarios (rows grouped by scenario).
 
     Parameters
     ----------
-    trace
-        Trace of K candidates x S scenarios (rows grouped by scenario).
+    source
+        Its metrics (`MetricSource`), or its trace (read through `TraceMetrics`).
     channels
         ``(scenario, signal) -> Channel`` for every signal a constraint, a cost term or
         the report needs.
@@ -175,20 +241,17 @@ def assess(trace: Any, channels: dict[tuple[str, str], Channel],
     extra_metrics
         Further metrics to compute on every channel (for reports).
     """
-    wanted: set[tuple[str, str, str]] = {(c.scenario, c.signal, c.metric) for c in constraints}
-    wanted |= {(s, g, m) for s, g, m, _ in cost_terms}
-    for (scenario, signal), channel in channels.items():
-        for name in extra_metrics:
-            if METRICS[name].kind == channel.kind:
-                wanted.add((scenario, signal, name))
-    metrics = {key: channels[key[:2]].metric(key[2], trace, dt_hold) for key in sorted(wanted)}
+    if not isinstance(source, MetricSource):
+        source = TraceMetrics(source)
+    metrics = {key: source.metric(channels[key[:2]], key[2], dt_hold)
+               for key in wanted(channels, constraints, cost_terms, extra_metrics)}
 
     first = next(iter(scenarios.values()))[0]
     k = first.stop - first.start
     fell = np.zeros(k, dtype=bool)
     survival = np.zeros(k)
     for rows, duration in scenarios.values():
-        failed_at = trace.failed_at[rows]
+        failed_at = source.failed_at[rows]
         fell |= failed_at <= duration
         survival += np.minimum(failed_at, duration) / duration
     survival /= len(scenarios)

@@ -13,8 +13,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tuner.objectives.specs import INFEASIBLE, Assessment, Channel, Constraint, assess
-from tuner.simulation.compiled import simulator
+from tuner.objectives.specs import (INFEASIBLE, Assessment, Channel, Constraint, MetricSource,
+                                    MetricTable, TraceMetrics, assess, wanted)
+from tuner.simulation.compiled import STREAMED, CompiledLoop, simulator
 from tuner.analysis.stability import UNSTABLE_TOLERANCE, Screen, screen
 from tuner.plants.contract import Plant, output_names
 from tuner.controllers.loops import LoopController
@@ -98,19 +99,35 @@ class Problem:
 
         ``plant_values`` gives candidate k its own plant parameters (``(K,)`` each).
         """
-        k = _batch_size({**values, **(plant_values or {})})
-        s = self.n_scenarios
-        rows = np.repeat(np.arange(s), k)
-        params = {n: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), s)
-                  for n, v in values.items()}
-        x0 = np.array([[sc.x0.get(name, 0.0) for name in self.plant.state_names]
-                       for sc in self.scenarios])[rows]
-        schedule = dataclasses.replace(self.schedule, rows=rows)
-        plant = self._plant_rows(rows)
-        if plant_values:
-            plant = dataclasses.replace(plant, **{n: np.tile(v, s)
-                                                  for n, v in plant_values.items()})
+        plant, params, x0, schedule = self._batch(values, plant_values)
         return self.simulator(plant, self.controller, params, x0, self.measured, schedule)
+
+    def scores(self, values: dict[str, Any],
+               plant_values: dict[str, np.ndarray] | None = None) -> MetricSource:
+        """What `assess` needs of K candidates on every scenario (arguments as ``simulate``),
+        for the spec's constraints and cost terms (the search's loss).
+
+        On the compiled backend the simulation computes these metrics as it runs and keeps
+        no trace (``CompiledLoop.stream``), unless one of them is not among those it
+        computes (``STREAMED``); otherwise they are computed on ``simulate``'s trace.
+        """
+        loop = getattr(self.simulator, "__self__", None)
+        k = _batch_size({**values, **(plant_values or {})})
+        channels, _ = self._channels(k, self.cost)
+        keys = wanted(channels, self.constraints, self._cost_terms(self.cost))
+        if isinstance(loop, CompiledLoop) and all(m in STREAMED for _, _, m in keys):
+            probes = [[(channels[(sc, g)], m) for sc, g, m in keys if sc == scenario.name]
+                      for scenario in self.scenarios]
+            plant, params, x0, schedule = self._batch(values, plant_values)
+            streamed = loop.stream(plant, self.controller, params, x0, self.measured, schedule,
+                                   probes, [sc.duration for sc in self.scenarios],
+                                   self.controller.dt)
+            if streamed is not None:
+                table, failed_at = streamed
+                return MetricTable({(c.scenario, c.signal, m): table[c.rows, j]
+                                    for pairs in probes for j, (c, m) in enumerate(pairs)},
+                                   failed_at)
+        return TraceMetrics(self.simulate(values, plant_values))
 
     @cached_property
     def simulator(self) -> Callable[..., Trace]:
@@ -127,12 +144,17 @@ class Problem:
 
         Candidate row ``n * K + k`` of the trace is candidate k on variant n.
         """
+        return self.simulate(*self.variant_batch(values, variants))
+
+    def variant_batch(self, values: dict[str, Any], variants: dict[str, np.ndarray]) -> tuple[
+            dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """``simulate``'s arguments for K candidates, each on N plant variants (``(N,)``
+        values per parameter): candidate row ``n * K + k`` is candidate k on variant n."""
         k = _batch_size(values)
         n = _batch_size(variants)
         tiled = {name: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), n)
                  for name, v in values.items()}
-        plant = {name: np.repeat(v, k) for name, v in variants.items()}
-        return self.simulate(tiled, plant)
+        return tiled, {name: np.repeat(v, k) for name, v in variants.items()}
 
     def assess_variants(self, values: dict[str, Any], variants: dict[str, np.ndarray],
                         extra_metrics: tuple[str, ...] = (),
@@ -141,20 +163,19 @@ class Problem:
         variant n."""
         return self.assess(self.simulate_variants(values, variants), extra_metrics, tightened)
 
-    def assess(self, trace: Trace, extra_metrics: tuple[str, ...] = (),
+    def assess(self, trace: Trace | MetricSource, extra_metrics: tuple[str, ...] = (),
                tightened: bool = False, cost: tuple[CostTerm, ...] | None = None) -> Assessment:
-        """Metrics, constraints and loss for the candidates of ``trace``.
+        """Metrics, constraints and loss for the candidates of ``trace`` (or of `scores`,
+        which holds the metrics of the spec's constraints and cost terms only).
 
         ``tightened`` scores against the bounds less the spec's margin (the search
         does); otherwise against the bounds as written. ``cost`` replaces the
         spec's cost terms.
         """
-        k = trace.x.shape[0] // self.n_scenarios
+        k = trace.failed_at.shape[0] // self.n_scenarios
         terms = self.cost if cost is None else cost
         channels, scenarios = self._channels(k, terms)
-        cost_terms = tuple((sc.name, term.signal, term.metric, term.weight)
-                           for term in terms for sc in self.scenarios
-                           if term.scenario in (None, sc.name))
+        cost_terms = self._cost_terms(terms)
         margin = self.margin if tightened else 0.0
         constraints = tuple(dataclasses.replace(c, bound=c.bound - margin * abs(c.bound))
                             for c in self.constraints)
@@ -188,6 +209,29 @@ class Problem:
         return dataclasses.replace(self.plant, **self.scenarios[index].params)
 
     # --- internals ----------------------------------------------------------------------
+    def _batch(self, values: dict[str, Any], plant_values: dict[str, np.ndarray] | None
+               ) -> tuple[Plant, dict[str, np.ndarray], np.ndarray, Schedule]:
+        """The plant, parameters, initial states and schedule of ``simulate``'s rows."""
+        k = _batch_size({**values, **(plant_values or {})})
+        s = self.n_scenarios
+        rows = np.repeat(np.arange(s), k)
+        params = {n: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (k,)), s)
+                  for n, v in values.items()}
+        x0 = np.array([[sc.x0.get(name, 0.0) for name in self.plant.state_names]
+                       for sc in self.scenarios])[rows]
+        schedule = dataclasses.replace(self.schedule, rows=rows)
+        plant = self._plant_rows(rows)
+        if plant_values:
+            plant = dataclasses.replace(plant, **{n: np.tile(v, s)
+                                                  for n, v in plant_values.items()})
+        return plant, params, x0, schedule
+
+    def _cost_terms(self, terms: tuple[CostTerm, ...]) -> tuple[tuple[str, str, str, float], ...]:
+        """``terms`` per scenario, as `assess` takes them: (scenario, signal, metric, weight)."""
+        return tuple((sc.name, term.signal, term.metric, term.weight)
+                     for term in terms for sc in self.scenarios
+                     if term.scenario in (None, sc.name))
+
     def _plant_rows(self, rows: np.ndarray) -> Plant:
         overridden = sorted({p for sc in self.scenarios for p in sc.params})
         changes = {}
@@ -237,7 +281,7 @@ class NominalLoss:
     """The time-domain loss on the nominal plant, scored against the tightened bounds."""
 
     def __call__(self, problem: Problem, values: dict[str, np.ndarray]) -> np.ndarray:
-        return problem.assess(problem.simulate(values), tightened=True).loss
+        return problem.assess(problem.scores(values), tightened=True).loss
 
 
 @dataclass(frozen=True)
@@ -252,7 +296,8 @@ class RobustLoss:
     aggregate: str
 
     def __call__(self, problem: Problem, values: dict[str, np.ndarray]) -> np.ndarray:
-        losses = problem.assess_variants(values, problem.variants, tightened=True).loss
+        scores = problem.scores(*problem.variant_batch(values, problem.variants))
+        losses = problem.assess(scores, tightened=True).loss
         losses = losses.reshape(-1, _batch_size(values))
         worst = losses.max(axis=0)
         if self.aggregate == "worst":

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -57,6 +57,8 @@ from tuner.plants.contract import (Plant, describe_exception, fails_by_limits, h
                                    output_names, outputs, row_parameters)
 from tuner.errors import SpecError
 from tuner.simulation.lanes import lanes_source
+from tuner.objectives.metrics import saturation_thresholds
+from tuner.objectives.specs import Channel
 from tuner.simulation.simulate import Schedule, Trace, simulate
 from tuner.simulation.loop_model import LoopModel
 from tuner.maths.ops import NUMPY, casadi_ops
@@ -66,7 +68,8 @@ from tuner.controllers.loops import LoopController
 
 __all__ = ["CompileError", "CompiledLoop", "Library", "available_cores", "build", "cache_folder",
            "cache_key", "check_backend", "compiler", "compiler_available", "compile_loop",
-           "cpu_model", "default_threads", "driver_source", "flags", "obstacle", "plant_obstacle",
+           "cpu_model", "default_threads", "driver_source", "flags", "obstacle", "pairwise_leaves",
+           "plant_obstacle", "STREAMED",
            "simulator", "TraceError", "varied_fields", "warn_fallback"]
 
 #: Rows per call of the generated sample: 8 doubles fill one AVX-512 register. A batch
@@ -187,23 +190,115 @@ class CompiledLoop:
         A ``plant`` whose constant fields (``constants``) differ from the compiled ones runs
         on NumPy, with a warning naming the field (``warn_fallback``).
         """
-        changed = next((n for n, v in self.constants.items()
-                        if not _same(getattr(plant, n), v)), None)
+        changed = self._changed(plant)
         if changed is not None:
             warn_fallback(f"plant field {changed!r} differs from the compiled value and is a "
                           "constant of the code", "simulating on numpy")
             return simulate(plant, controller, params, x0, measured, schedule)
-        rows = schedule.rows
         n_rows, n_x = x0.shape
         n_samples = schedule.t.size - 1
+        xs = np.empty((n_rows, n_samples + 1, n_x))
+        us = np.empty((n_rows, n_samples + 1, len(plant.input_names)))
+        ys = np.empty((n_rows, n_samples + 1, len(output_names(plant)))) \
+            if has_outputs(plant) else None
+        failed_at = np.empty(n_rows)
+        stop = np.full(schedule.references.shape[1], n_samples, dtype=np.int_)
+        self._run(plant, controller, params, x0, measured, schedule, failed_at, stop,
+                  [_ptr(xs), _ptr(us), None if ys is None else _ptr(ys)], _NO_PROBES)
+        rs = schedule.references.transpose(1, 0, 2)[schedule.rows]
+        return Trace(schedule.t, xs, us, rs, failed_at, ys)
+
+    def stream(self, plant: Plant, controller: LoopController, params: dict[str, Any],
+               x0: np.ndarray, measured: np.ndarray, schedule: Schedule,
+               probes: Sequence[Sequence[tuple[Channel, str]]], durations: Sequence[float],
+               dt_hold: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The metrics of ``probes`` computed as the rows run, without traces.
+
+        Parameters
+        ----------
+        plant, controller, params, x0, measured, schedule
+            As for ``simulate``.
+        probes
+            Per scenario (in the schedule's order), its ``(channel, metric)`` pairs; every
+            metric is one of ``STREAMED``.
+        durations
+            Per scenario, its duration, s: a row stops at its scenario's last sample (a
+            failure after a scenario's end does not count).
+        dt_hold
+            Hold time of a sample, s (time in saturation).
+
+        Returns
+        -------
+        (R, P) array and (R,) array, or None
+            Row i's value of probe j of its scenario at ``[i, j]`` (P the most probes of a
+            scenario), equal bit for bit to ``channel.metric`` on ``simulate``'s trace; the
+            failure times, ``simulate``'s where a row failed within its scenario's duration
+            and else inf or a time after the duration. None if ``plant``'s constant fields
+            differ from the compiled ones (``simulate`` then runs on NumPy).
+        """
+        if self._changed(plant) is not None:
+            return None
+        n_samples = schedule.t.size - 1
+        ints: list[tuple[int, ...]] = []
+        reals: list[tuple[float, ...]] = []
+        leaves: list[tuple[int, int]] = []
+        first = [0]
+        stop = np.empty(len(probes), dtype=np.int_)
+        buffer_size = 0
+        failures = np.arange(1, n_samples + 1) * controller.dt  # failed_at of each sample
+        for s, pairs in enumerate(probes):
+            buffered = 0
+            for channel, name in pairs:
+                begin, end = channel.window.start, channel.window.stop
+                final = channel.kind == "response" and channel.target == "final"
+                reference = -2 if final else -1 if channel.reference is None \
+                    else channel.reference
+                ints.append((int(channel.kind == "input"), channel.column, reference, begin,
+                             end, STREAMED[name], 2 * len(leaves), buffered))
+                reals.append((np.nan if channel.scale is None else channel.scale,
+                              channel.band, *saturation_thresholds(*channel.limits), dt_hold))
+                leaves.extend(pairwise_leaves(end - begin - 1))
+                buffered += end - begin if final else 0
+            buffer_size = max(buffer_size, buffered)
+            first.append(len(ints))
+            counted = np.flatnonzero(failures <= durations[s])  # samples whose failure counts
+            stop[s] = min(n_samples, max([c.window.stop - 1 for c, _ in pairs]
+                                         + [int(counted[-1]) if counted.size else 0]))
+        slots = max(b - a for a, b in zip(first, first[1:]))
+        values = np.full((x0.shape[0], max(slots, 1)), np.nan)
+        failed_at = np.empty(x0.shape[0])
+        arrays = (np.array(first, dtype=np.intc),
+                  np.array(ints, dtype=np.intc).reshape(-1, 8),
+                  np.array(reals, dtype=np.float64).reshape(-1, 5),
+                  np.array(leaves or [(0, 0)], dtype=np.intc),
+                  np.ascontiguousarray(schedule.references),
+                  np.ascontiguousarray(schedule.t, dtype=np.float64))
+        self._run(plant, controller, params, x0, measured, schedule, failed_at, stop,
+                  [None, None, None],
+                  [*(a.ctypes.data_as(ctypes.c_void_p) for a in arrays), slots, buffer_size,
+                   _ptr(values)])
+        return values, failed_at
+
+    def _changed(self, plant: Plant) -> str | None:
+        """The first constant field whose value in ``plant`` differs from the compiled one."""
+        return next((n for n, v in self.constants.items()
+                     if not _same(getattr(plant, n), v)), None)
+
+    def _run(self, plant: Plant, controller: LoopController, params: dict[str, Any],
+             x0: np.ndarray, measured: np.ndarray, schedule: Schedule, failed_at: np.ndarray,
+             stop: np.ndarray, traces: list[ctypes.c_void_p | None], probes: list[Any]) -> None:
+        """Run ``rollout`` (``loop_driver.c``) on the rows of ``schedule``, each to its
+        scenario's ``stop`` sample: ``traces`` points at xs, us and ys, or is None where
+        ``probes`` gives the probes' arrays and where their metrics go."""
+        rows = schedule.rows
+        n_rows, n_x = x0.shape
         p = np.ascontiguousarray(np.stack(
             [np.broadcast_to(np.asarray(params[n], dtype=float), (n_rows,)) for n in self.names],
             axis=1))
         q = np.ascontiguousarray(np.stack(
             [np.broadcast_to(np.asarray(getattr(plant, n), dtype=float), (n_rows,))
              for n in self.plant_fields], axis=1)) if self.plant_fields else np.zeros((n_rows, 1))
-        n_u = len(plant.input_names)
-        u0 = np.zeros((n_rows, n_u))
+        u0 = np.zeros((n_rows, len(plant.input_names)))
         y0 = outputs(plant, x0, u0, NUMPY)
         s0 = controller.initial_state(y0[:, measured] + schedule.noise[0][rows],
                                       schedule.references[0][rows], NUMPY)
@@ -218,19 +313,32 @@ class CompiledLoop:
         for name, (a, b) in plant.state_limits.items():
             i = plant.state_names.index(name)
             low[:, i], high[:, i] = a, b
-        xs = np.empty((n_rows, n_samples + 1, n_x))
-        us = np.empty((n_rows, n_samples + 1, n_u))
-        ys = np.empty((n_rows, n_samples + 1, len(output_names(plant)))) \
-            if has_outputs(plant) else None
-        failed_at = np.empty(n_rows)
         scenario = np.ascontiguousarray(rows, dtype=np.int_)
         self.libraries[LANES if n_rows >= LANES else 1].rollout(
-            n_rows, n_samples, self.threads, _ptr(z0), _ptr(p), _ptr(q), _ptr(references),
-            _ptr(disturbances), scenario.ctypes.data_as(ctypes.c_void_p), references.shape[1],
-            _ptr(low), _ptr(high), ctypes.c_double(controller.dt), _ptr(xs), _ptr(us),
-            None if ys is None else _ptr(ys), _ptr(failed_at))
-        rs = schedule.references.transpose(1, 0, 2)[rows]
-        return Trace(schedule.t, xs, us, rs, failed_at, ys)
+            n_rows, schedule.t.size - 1, self.threads, _ptr(z0), _ptr(p), _ptr(q),
+            _ptr(references), _ptr(disturbances), scenario.ctypes.data_as(ctypes.c_void_p),
+            references.shape[1], _ptr(low), _ptr(high), ctypes.c_double(controller.dt),
+            *traces, _ptr(failed_at), stop.ctypes.data_as(ctypes.c_void_p), *probes)
+
+
+#: ``rollout``'s probe arguments when it writes traces: no probes.
+_NO_PROBES: list[Any] = [None] * 6 + [0, 0, None]
+
+#: The metrics the compiled loop computes as it runs (``CompiledLoop.stream``), by name: the
+#: numbers loop_driver.c knows them by. Any other metric is computed on a trace.
+STREAMED: dict[str, int] = {name: i for i, name in enumerate(
+    ("rise_time", "settling_time", "overshoot", "peak_error", "steady_state_error", "iae",
+     "ise", "itae", "effort", "peak_abs", "saturation_time"))}
+
+
+def pairwise_leaves(n: int) -> list[tuple[int, int]]:
+    """The order of NumPy's pairwise sum of ``n`` contiguous terms (``numpy.add.reduce``):
+    its leaves of at most 128 terms in turn, as (length, partial sums joined after it)."""
+    if n <= 128:
+        return [(n, 0)]
+    half = n // 2 - n // 2 % 8
+    left, right = pairwise_leaves(half), pairwise_leaves(n - half)
+    return left + right[:-1] + [(right[-1][0], right[-1][1] + 1)]
 
 
 def _same(value: Any, compiled: Any) -> bool:
@@ -282,7 +390,8 @@ def compile_loop(problem: LoopModel, threads: int | None = None) -> CompiledLoop
     n_y = len(output_names(plant)) if has_outputs(plant) else 0
     sizes = {"NZ": sample.nnz_in(0), "NX": len(plant.state_names),
              "NP": sample.nnz_in(1), "NR": sample.nnz_in(2), "ND": sample.nnz_in(3),
-             "NQ": sample.nnz_in(4), "NU": sample.size1_out(1), "NY": n_y}
+             "NQ": sample.nnz_in(4), "NU": sample.size1_out(1), "NY": n_y,
+             "NL": problem.schedule.references.shape[2]}
     code = lanes_source(sample, "sample_lanes")
     if n_y:
         code += lanes_source(held_outputs, "outputs_lanes")
@@ -292,13 +401,15 @@ def compile_loop(problem: LoopModel, threads: int | None = None) -> CompiledLoop
     for lanes in (1, LANES):
         defines = "".join(f"#define {name} {value}\n"
                           for name, value in {"LANES": lanes, **sizes}.items())
-        built = build("#include <math.h>\n#include <string.h>\n" + defines + code, "loop")
+        built = build("#include <math.h>\n#include <stdlib.h>\n#include <string.h>\n" + defines + code,
+                      "loop")
         parallel = parallel and built.parallel
         library = built.load()
         library.rollout.restype = None
         library.rollout.argtypes = ([ctypes.c_int] * 3 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
                                     + [ctypes.c_void_p] * 2 + [ctypes.c_double]
-                                    + [ctypes.c_void_p] * 4)
+                                    + [ctypes.c_void_p] * 11 + [ctypes.c_int] * 2
+                                    + [ctypes.c_void_p])
         libraries[lanes] = library
     constants = {f.name: getattr(plant, f.name) for f in dataclasses.fields(plant)
                  if f.name not in fields}
