@@ -7,14 +7,15 @@ Run from the repository root::
 
 * ``configs/linear_third_order_pid.yaml`` (1/(s+1)^3, a 15 s and a 20 s scenario at
   10 ms) and ``configs/balancing_robot_pid.yaml`` (two 10 s scenarios at 10 ms), each on
-  ``simulation.backend: compiled``: ``Problem.simulate`` alone and ``Problem.loss``
-  (simulation, metrics, loss and stability screen: what a search pays) on one batch of
-  K = 64 candidates drawn uniformly from the search space (seeded), best of 5 calls each
-  after one warm-up call (which also builds the library). It prints both times per
-  candidate and per simulated second of a candidate (its scenarios' durations summed),
-  and the ratios of the robot's times per simulated second to the linear plant's; the
-  linear config on ``numpy`` is timed too, for the ratios before the linear plant
-  compiled.
+  ``simulation.backend: compiled``: ``Problem.simulate`` alone (the traces),
+  ``Problem.scores`` alone (the search's metrics, computed as the simulation runs on the
+  compiled backend) and ``Problem.loss`` (scores, loss and stability screen: what a search
+  pays) on one batch of K = 64 candidates drawn uniformly from the search space (seeded),
+  best of 5 calls each after one warm-up call (which also builds the library). It prints
+  the times per candidate and per simulated second of a candidate (its scenarios'
+  durations summed), and the ratios of the robot's times per simulated second to the
+  linear plant's; the linear config on ``numpy`` is timed too, for the ratios before the
+  linear plant compiled.
 * ``examples/dc_motor_pid.yaml`` with ``--plugin examples/dc_motor.py``: ``tuner.tune``
   with its budget of 1000 simulations (CMA-ES, popsize 32), without the feasibility check,
   the baselines or the report, after one warm-up run that builds the library; wall time
@@ -51,9 +52,9 @@ K = 64
 REPEATS = 5
 
 
-def per_candidate(config: Path, backend: str) -> tuple[float, float, float, str]:
-    """Best wall times of ``Problem.simulate`` and of ``Problem.loss`` per candidate, s;
-    simulated s per candidate; the backend that ran."""
+def per_candidate(config: Path, backend: str) -> tuple[float, float, float, float, str]:
+    """Best wall times of ``Problem.simulate``, ``Problem.scores`` and ``Problem.loss`` per
+    candidate, s; simulated s per candidate; the backend that ran."""
     document = yaml.safe_load(config.read_text())
     document["simulation"]["backend"] = backend
     problem = tuner.build_problem(load_text(yaml.safe_dump(document), source=config))
@@ -61,9 +62,10 @@ def per_candidate(config: Path, backend: str) -> tuple[float, float, float, str]
     values = problem.candidate_values(z)
     problem.loss(z)  # warm-up: builds (or loads) the compiled library, the stability screen
     simulation = min(_timed(lambda: problem.simulate(values)) for _ in range(REPEATS))
+    scores = min(_timed(lambda: problem.scores(values)) for _ in range(REPEATS))
     loss = min(_timed(lambda: problem.loss(z)) for _ in range(REPEATS))
     simulated = sum(sc.duration for sc in problem.scenarios)
-    return simulation / K, loss / K, simulated, problem.backend
+    return simulation / K, scores / K, loss / K, simulated, problem.backend
 
 
 def _timed(call) -> float:
@@ -93,15 +95,16 @@ def main() -> None:
           f"{load[2]:.2f}")
     rows = {}
     print(f"\n{'config':<8} {'backend':<9} {'simulated s':>12} {'simulate ms':>12} "
-          f"{'per simulated s':>16} {'loss ms':>8} {'per simulated s':>16}")
+          f"{'per sim. s':>11} {'scores ms':>10} {'per sim. s':>11} {'loss ms':>8} "
+          f"{'per sim. s':>11}   (per candidate)")
     for name, config, asked in [(name, config, "compiled") for name, config in CONFIGS.items()] \
             + [("linear", CONFIGS["linear"], "numpy")]:
-        simulation, loss, simulated, backend = per_candidate(config, asked)
-        rows[name, backend] = (simulation / simulated, loss / simulated)
-        print(f"{name:<8} {backend:<9} {simulated:>12.0f} {simulation * 1e3:>12.3f} "
-              f"{rows[name, backend][0] * 1e3:>16.4f} {loss * 1e3:>8.3f} "
-              f"{rows[name, backend][1] * 1e3:>16.4f}")
-    for what, i in (("simulation", 0), ("loss", 1)):
+        *times, simulated, backend = per_candidate(config, asked)
+        rows[name, backend] = tuple(time / simulated for time in times)
+        print(f"{name:<8} {backend:<9} {simulated:>12.0f}"
+              + "".join(f" {time * 1e3:>{width}.3f} {per * 1e3:>11.4f}"
+                        for time, per, width in zip(times, rows[name, backend], (12, 10, 8))))
+    for what, i in (("simulation", 0), ("scores", 1), ("loss", 2)):
         ratio = rows["robot", "compiled"][i] / rows["linear", "compiled"][i]
         before = rows["robot", "compiled"][i] / rows["linear", "numpy"][i]
         print(f"{what} per simulated second, compiled: the linear plant is {ratio:.2f}x as fast "

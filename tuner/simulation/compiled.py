@@ -239,44 +239,53 @@ class CompiledLoop:
         if self._changed(plant) is not None:
             return None
         n_samples = schedule.t.size - 1
-        ints: list[tuple[int, ...]] = []
+        ints: list[list[int]] = []
         reals: list[tuple[float, ...]] = []
         leaves: list[tuple[int, int]] = []
         first = [0]
         stop = np.empty(len(probes), dtype=np.int_)
-        buffer_size = 0
+        integrals = buffered = 0
         failures = np.arange(1, n_samples + 1) * controller.dt  # failed_at of each sample
         for s, pairs in enumerate(probes):
-            buffered = 0
-            for channel, name in pairs:
+            channels = {channel.signal: channel for channel, _ in pairs}
+            for signal, channel in channels.items():
                 begin, end = channel.window.start, channel.window.stop
                 final = channel.kind == "response" and channel.target == "final"
                 reference = -2 if final else -1 if channel.reference is None \
                     else channel.reference
-                ints.append((int(channel.kind == "input"), channel.column, reference, begin,
-                             end, STREAMED[name], 2 * len(leaves), buffered))
+                slots = [-1] * len(STREAMED)
+                for j, (c, name) in enumerate(pairs):
+                    if c.signal == signal:
+                        slots[STREAMED[name]] = j
+                summed = [-1] * len(_INTEGRALS)
+                for j, name in enumerate(_INTEGRALS):
+                    if slots[STREAMED[name]] >= 0:
+                        summed[j] = integrals
+                        integrals += 1
+                mask = sum(1 << i for i, slot in enumerate(slots) if slot >= 0)
+                ints.append([int(channel.kind == "input"), channel.column, reference, begin,
+                             end, mask, 2 * len(leaves), buffered, *slots, *summed])
                 reals.append((np.nan if channel.scale is None else channel.scale,
                               channel.band, *saturation_thresholds(*channel.limits), dt_hold))
                 leaves.extend(pairwise_leaves(end - begin - 1))
                 buffered += end - begin if final else 0
-            buffer_size = max(buffer_size, buffered)
             first.append(len(ints))
             counted = np.flatnonzero(failures <= durations[s])  # samples whose failure counts
             stop[s] = min(n_samples, max([c.window.stop - 1 for c, _ in pairs]
                                          + [int(counted[-1]) if counted.size else 0]))
-        slots = max(b - a for a, b in zip(first, first[1:]))
+        slots = max(len(pairs) for pairs in probes)
         values = np.full((x0.shape[0], max(slots, 1)), np.nan)
         failed_at = np.empty(x0.shape[0])
         arrays = (np.array(first, dtype=np.intc),
-                  np.array(ints, dtype=np.intc).reshape(-1, 8),
-                  np.array(reals, dtype=np.float64).reshape(-1, 5),
+                  np.array(ints, dtype=np.intc).reshape(len(ints), -1),
+                  np.array(reals, dtype=np.float64).reshape(len(reals), -1),
                   np.array(leaves or [(0, 0)], dtype=np.intc),
                   np.ascontiguousarray(schedule.references),
                   np.ascontiguousarray(schedule.t, dtype=np.float64))
         self._run(plant, controller, params, x0, measured, schedule, failed_at, stop,
                   [None, None, None],
-                  [*(a.ctypes.data_as(ctypes.c_void_p) for a in arrays), slots, buffer_size,
-                   _ptr(values)])
+                  [*(a.ctypes.data_as(ctypes.c_void_p) for a in arrays), integrals, buffered,
+                   slots, _ptr(values)])
         return values, failed_at
 
     def _changed(self, plant: Plant) -> str | None:
@@ -322,13 +331,16 @@ class CompiledLoop:
 
 
 #: ``rollout``'s probe arguments when it writes traces: no probes.
-_NO_PROBES: list[Any] = [None] * 6 + [0, 0, None]
+_NO_PROBES: list[Any] = [None] * 6 + [0, 0, 0, None]
 
 #: The metrics the compiled loop computes as it runs (``CompiledLoop.stream``), by name: the
 #: numbers loop_driver.c knows them by. Any other metric is computed on a trace.
 STREAMED: dict[str, int] = {name: i for i, name in enumerate(
     ("rise_time", "settling_time", "overshoot", "peak_error", "steady_state_error", "iae",
      "ise", "itae", "effort", "peak_abs", "saturation_time"))}
+
+#: The integrals among `STREAMED`, in the order loop_driver.c keeps their sums.
+_INTEGRALS = ("iae", "ise", "itae", "effort")
 
 
 def pairwise_leaves(n: int) -> list[tuple[int, int]]:
@@ -408,7 +420,7 @@ def compile_loop(problem: LoopModel, threads: int | None = None) -> CompiledLoop
         library.rollout.restype = None
         library.rollout.argtypes = ([ctypes.c_int] * 3 + [ctypes.c_void_p] * 6 + [ctypes.c_int]
                                     + [ctypes.c_void_p] * 2 + [ctypes.c_double]
-                                    + [ctypes.c_void_p] * 11 + [ctypes.c_int] * 2
+                                    + [ctypes.c_void_p] * 11 + [ctypes.c_int] * 3
                                     + [ctypes.c_void_p])
         libraries[lanes] = library
     constants = {f.name: getattr(plant, f.name) for f in dataclasses.fields(plant)
