@@ -19,6 +19,12 @@ settling row's states differ by 1e-13 at most, while a row that chatters at the
 input limits amplifies them to tenths within seconds, as any one-ulp change of a
 gain does.
 
+``CompiledLoop.stream`` runs the same rows without traces: the driver computes the
+metrics the search needs (``STREAMED``) as each row runs, to its own scenario's end, and
+returns only those and the failure times, each value equal bit for bit to the metric
+computed on the trace (``tuner.objectives.metrics``; the integrals add in NumPy's
+pairwise order, ``pairwise_leaves``).
+
 The number of threads is ``OMP_NUM_THREADS`` if set, else one per core this
 process may run on; the ``processes`` and ``dask`` LocalCluster executors set it
 in their workers so that workers times threads stays within the cores.
@@ -295,7 +301,8 @@ class CompiledLoop:
 
     def _run(self, plant: Plant, controller: LoopController, params: dict[str, Any],
              x0: np.ndarray, measured: np.ndarray, schedule: Schedule, failed_at: np.ndarray,
-             stop: np.ndarray, traces: list[ctypes.c_void_p | None], probes: list[Any]) -> None:
+             stop: np.ndarray, traces: list[ctypes.c_void_p | None],
+             probes: list[ctypes.c_void_p | int | None]) -> None:
         """Run ``rollout`` (``loop_driver.c``) on the rows of ``schedule``, each to its
         scenario's ``stop`` sample: ``traces`` points at xs, us and ys, or is None where
         ``probes`` gives the probes' arrays and where their metrics go."""
@@ -331,7 +338,7 @@ class CompiledLoop:
 
 
 #: ``rollout``'s probe arguments when it writes traces: no probes.
-_NO_PROBES: list[Any] = [None] * 6 + [0, 0, 0, None]
+_NO_PROBES: list[ctypes.c_void_p | int | None] = [None] * 6 + [0, 0, 0, None]
 
 #: The metrics the compiled loop computes as it runs (``CompiledLoop.stream``), by name: the
 #: numbers loop_driver.c knows them by. Any other metric is computed on a trace.
