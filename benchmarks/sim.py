@@ -16,7 +16,8 @@ fixed stabilising gain set. Methods:
   the same formulas as generated C, 8 rows per SIMD call, OpenMP threads over
   blocks of rows: ``OMP_NUM_THREADS``, else one per core). The notes give the CPU
   time of the process too (all threads), which a loaded machine inflates less
-  than the wall time.
+  than the wall time. On the compiled backend, ``Problem.scores`` is timed too: the same
+  simulation computing the search's metrics as it runs, without traces.
 * ``solve_ivp``: ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) on the
   same plant dynamics (NumPy backend, one ``(1, n)`` row) between controller
   samples, with the tuner's own ``LoopController.step`` every 1 ms, so the control
@@ -296,6 +297,13 @@ def main(argv: list[str] | None = None) -> int:
                 tuner_final = trace.x[0, -1]
             if k == 1 and backend == "compiled":
                 compiled_final = trace.x[0, -1]
+            if backend == "compiled":
+                seconds, cpu, _ = timed(lambda: candidate.scores(values), repeats)
+                rows.append(("tuner compiled, metrics streamed", k, seconds / k,
+                             f"best of {repeats}; CPU {cpu / k * 1e3:.3f} ms/candidate; "
+                             "Problem.scores, no trace"))
+                print(f"  tuner compiled, metrics streamed K={k}: {seconds:.3f} s per call",
+                      flush=True)
 
     seconds, ivp_final = best_time(lambda: run_solve_ivp(problem), 1)
     rows.append(("scipy solve_ivp RK45 (a)", 1, seconds, f"tuner controller step every {ms}"))

@@ -9,13 +9,14 @@ Run from the repository root::
   10 ms) and ``configs/balancing_robot_pid.yaml`` (two 10 s scenarios at 10 ms), each on
   ``simulation.backend: compiled``: ``Problem.simulate`` alone (the traces),
   ``Problem.scores`` alone (the search's metrics, computed as the simulation runs on the
-  compiled backend) and ``Problem.loss`` (scores, loss and stability screen: what a search
-  pays) on one batch of K = 64 candidates drawn uniformly from the search space (seeded),
-  best of 5 calls each after one warm-up call (which also builds the library). It prints
-  the times per candidate and per simulated second of a candidate (its scenarios'
-  durations summed), and the ratios of the robot's times per simulated second to the
-  linear plant's; the linear config on ``numpy`` is timed too, for the ratios before the
-  linear plant compiled.
+  compiled backend), ``Problem.loss`` (scores, loss and stability screen: what a search
+  pays) and the same loss computed on traces (``Problem.simulate``, as before the metrics
+  were streamed) on one batch of K = 64 candidates drawn uniformly from the search space
+  (seeded), best of 5 calls each after one warm-up call (which also builds the library).
+  It prints the times per candidate and per simulated second of a candidate (its
+  scenarios' durations summed), the ratios of the robot's times per simulated second to
+  the linear plant's, and how much faster each loss is than on traces; the linear config
+  on ``numpy`` is timed too, for the ratios before the linear plant compiled.
 * ``examples/dc_motor_pid.yaml`` with ``--plugin examples/dc_motor.py``: ``tuner.tune``
   with its budget of 1000 simulations (CMA-ES, popsize 32), without the feasibility check,
   the baselines or the report, after one warm-up run that builds the library; wall time
@@ -40,6 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import tuner  # noqa: E402
+from tuner.objectives.specs import TraceMetrics  # noqa: E402
 from tuner.simulation.compiled import default_threads  # noqa: E402
 from tuner.plants.plugins import load_plugins  # noqa: E402
 from tuner.spec import load_text  # noqa: E402
@@ -52,9 +54,9 @@ K = 64
 REPEATS = 5
 
 
-def per_candidate(config: Path, backend: str) -> tuple[float, float, float, float, str]:
-    """Best wall times of ``Problem.simulate``, ``Problem.scores`` and ``Problem.loss`` per
-    candidate, s; simulated s per candidate; the backend that ran."""
+def per_candidate(config: Path, backend: str) -> tuple[float, float, float, float, float, str]:
+    """Best wall times of ``Problem.simulate``, ``Problem.scores``, ``Problem.loss`` and of
+    the loss on traces per candidate, s; simulated s per candidate; the backend that ran."""
     document = yaml.safe_load(config.read_text())
     document["simulation"]["backend"] = backend
     problem = tuner.build_problem(load_text(yaml.safe_dump(document), source=config))
@@ -64,8 +66,12 @@ def per_candidate(config: Path, backend: str) -> tuple[float, float, float, floa
     simulation = min(_timed(lambda: problem.simulate(values)) for _ in range(REPEATS))
     scores = min(_timed(lambda: problem.scores(values)) for _ in range(REPEATS))
     loss = min(_timed(lambda: problem.loss(z)) for _ in range(REPEATS))
+    # the loss as it was computed before the metrics were streamed: on traces
+    object.__setattr__(problem, "scores", lambda values, plant_values=None: TraceMetrics(
+        problem.simulate(values, plant_values)))
+    traced = min(_timed(lambda: problem.loss(z)) for _ in range(REPEATS))
     simulated = sum(sc.duration for sc in problem.scenarios)
-    return simulation / K, scores / K, loss / K, simulated, problem.backend
+    return simulation / K, scores / K, loss / K, traced / K, simulated, problem.backend
 
 
 def _timed(call) -> float:
@@ -96,15 +102,18 @@ def main() -> None:
     rows = {}
     print(f"\n{'config':<8} {'backend':<9} {'simulated s':>12} {'simulate ms':>12} "
           f"{'per sim. s':>11} {'scores ms':>10} {'per sim. s':>11} {'loss ms':>8} "
-          f"{'per sim. s':>11}   (per candidate)")
+          f"{'per sim. s':>11} {'on traces':>10} {'per sim. s':>11}   (ms per candidate)")
     for name, config, asked in [(name, config, "compiled") for name, config in CONFIGS.items()] \
             + [("linear", CONFIGS["linear"], "numpy")]:
         *times, simulated, backend = per_candidate(config, asked)
         rows[name, backend] = tuple(time / simulated for time in times)
         print(f"{name:<8} {backend:<9} {simulated:>12.0f}"
               + "".join(f" {time * 1e3:>{width}.3f} {per * 1e3:>11.4f}"
-                        for time, per, width in zip(times, rows[name, backend], (12, 10, 8))))
-    for what, i in (("simulation", 0), ("scores", 1), ("loss", 2)):
+                        for time, per, width in zip(times, rows[name, backend],
+                                                    (12, 10, 8, 10))))
+    for (name, backend), per in rows.items():
+        print(f"{name} on {backend}: the loss is {per[3] / per[2]:.2f}x as fast as on traces")
+    for what, i in (("simulation", 0), ("scores", 1), ("loss", 2), ("loss on traces", 3)):
         ratio = rows["robot", "compiled"][i] / rows["linear", "compiled"][i]
         before = rows["robot", "compiled"][i] / rows["linear", "numpy"][i]
         print(f"{what} per simulated second, compiled: the linear plant is {ratio:.2f}x as fast "
