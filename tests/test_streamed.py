@@ -18,8 +18,6 @@ from tuner.simulation.compiled import STREAMED, compiler_available, obstacle, pa
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
-SLOW = {"balancing_robot_flc_smooth", "double_pendulum_flc", "double_pendulum_pdpid",
-        "nasir2011_flc"}
 
 pytestmark = pytest.mark.skipif(not compiler_available(), reason="no C compiler")
 
@@ -47,9 +45,7 @@ def trace_scores(problem: Problem, values: dict, plant_values: dict | None = Non
     return TraceMetrics(problem.simulate(values, plant_values))
 
 
-@pytest.mark.parametrize("config", [
-    pytest.param(c, id=c.stem, marks=[pytest.mark.slow] if c.stem in SLOW else [])
-    for c in CONFIGS])
+@pytest.mark.parametrize("config", CONFIGS, ids=[c.stem for c in CONFIGS])
 def test_streamed_metrics_and_loss_equal_the_trace_paths_on_every_shipped_config(
         config: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     nominal = build(spec_module.load(config))
