@@ -12,7 +12,7 @@ Run from the repository root::
   compiled backend), ``Problem.loss`` (scores, loss and stability screen: what a search
   pays) and the same loss computed on traces (``Problem.simulate``, as before the metrics
   were streamed) on one batch of K = 64 candidates drawn uniformly from the search space
-  (seeded), best of 5 calls each after one warm-up call (which also builds the library).
+  (seeded), best of 15 calls each after one warm-up call (which also builds the library).
   It prints the times per candidate and per simulated second of a candidate (its
   scenarios' durations summed), the ratios of the robot's times per simulated second to
   the linear plant's, and how much faster each loss is than on traces; the linear config
@@ -51,7 +51,7 @@ CONFIGS = {"linear": ROOT / "configs" / "linear_third_order_pid.yaml",
 SERVO = ROOT / "examples" / "dc_motor_pid.yaml"
 PLUGIN = ROOT / "examples" / "dc_motor.py"
 K = 64
-REPEATS = 5
+REPEATS = 15
 
 
 def per_candidate(config: Path, backend: str) -> tuple[float, float, float, float, float, str]:

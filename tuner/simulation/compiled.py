@@ -350,14 +350,15 @@ STREAMED: dict[str, int] = {name: i for i, name in enumerate(
 _INTEGRALS = ("iae", "ise", "itae", "effort")
 
 
-def pairwise_leaves(n: int) -> list[tuple[int, int]]:
+@lru_cache(maxsize=None)
+def pairwise_leaves(n: int) -> tuple[tuple[int, int], ...]:
     """The order of NumPy's pairwise sum of ``n`` contiguous terms (``numpy.add.reduce``):
     its leaves of at most 128 terms in turn, as (length, partial sums joined after it)."""
     if n <= 128:
-        return [(n, 0)]
+        return ((n, 0),)
     half = n // 2 - n // 2 % 8
     left, right = pairwise_leaves(half), pairwise_leaves(n - half)
-    return left + right[:-1] + [(right[-1][0], right[-1][1] + 1)]
+    return left + right[:-1] + ((right[-1][0], right[-1][1] + 1),)
 
 
 def _same(value: Any, compiled: Any) -> bool:
