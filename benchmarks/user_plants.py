@@ -12,7 +12,8 @@ Run from the repository root::
   compiled backend), ``Problem.loss`` (scores, loss and stability screen: what a search
   pays) and the same loss computed on traces (``Problem.simulate``, as before the metrics
   were streamed) on one batch of K = 64 candidates drawn uniformly from the search space
-  (seeded), best of 15 calls each after one warm-up call (which also builds the library).
+  (seeded), best of 15 calls each after one warm-up call (which also builds the library),
+  the calls of both configs taking turns so that a changing load slows them alike.
   It prints the times per candidate and per simulated second of a candidate (its
   scenarios' durations summed), the ratios of the robot's times per simulated second to
   the linear plant's, and how much faster each loss is than on traces; the linear config
@@ -33,6 +34,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import yaml
@@ -54,24 +56,37 @@ K = 64
 REPEATS = 15
 
 
-def per_candidate(config: Path, backend: str) -> tuple[float, float, float, float, float, str]:
-    """Best wall times of ``Problem.simulate``, ``Problem.scores``, ``Problem.loss`` and of
-    the loss on traces per candidate, s; simulated s per candidate; the backend that ran."""
+def calls(config: Path, backend: str) -> tuple[list[Callable[[], object]], float, str]:
+    """``Problem.simulate``, ``Problem.scores``, ``Problem.loss`` and the loss on traces of
+    one batch, each warmed up; simulated s per candidate; the backend that runs."""
     document = yaml.safe_load(config.read_text())
     document["simulation"]["backend"] = backend
     problem = tuner.build_problem(load_text(yaml.safe_dump(document), source=config))
+    traced = tuner.build_problem(load_text(yaml.safe_dump(document), source=config))
+    # the loss as it was computed before the metrics were streamed: on traces
+    object.__setattr__(traced, "scores", lambda values, plant_values=None: TraceMetrics(
+        traced.simulate(values, plant_values)))
     z = np.random.default_rng(0).uniform(size=(K, problem.space.dim))
     values = problem.candidate_values(z)
-    problem.loss(z)  # warm-up: builds (or loads) the compiled library, the stability screen
-    simulation = min(_timed(lambda: problem.simulate(values)) for _ in range(REPEATS))
-    scores = min(_timed(lambda: problem.scores(values)) for _ in range(REPEATS))
-    loss = min(_timed(lambda: problem.loss(z)) for _ in range(REPEATS))
-    # the loss as it was computed before the metrics were streamed: on traces
-    object.__setattr__(problem, "scores", lambda values, plant_values=None: TraceMetrics(
-        problem.simulate(values, plant_values)))
-    traced = min(_timed(lambda: problem.loss(z)) for _ in range(REPEATS))
-    simulated = sum(sc.duration for sc in problem.scenarios)
-    return simulation / K, scores / K, loss / K, traced / K, simulated, problem.backend
+    timed = [lambda: problem.simulate(values), lambda: problem.scores(values),
+             lambda: problem.loss(z), lambda: traced.loss(z)]
+    for call in timed:  # warm-up: builds (or loads) the compiled library, the stability screen
+        call()
+    return timed, sum(sc.duration for sc in problem.scenarios), problem.backend
+
+
+def per_candidate(jobs: dict[str, tuple[Path, str]]) -> dict[tuple[str, str], tuple[
+        list[float], float]]:
+    """Best wall times per candidate (s) of each job's ``calls``, and its simulated s per
+    candidate, by (job, backend). The calls of all jobs take turns, REPEATS rounds, so a
+    changing load slows them alike."""
+    prepared = {name: calls(config, backend) for name, (config, backend) in jobs.items()}
+    best = {name: [np.inf] * len(timed) for name, (timed, _, _) in prepared.items()}
+    for _ in range(REPEATS):
+        for name, (timed, _, _) in prepared.items():
+            best[name] = [min(b, _timed(call)) for b, call in zip(best[name], timed)]
+    return {(name.split()[0], backend): ([b / K for b in best[name]], simulated)
+            for name, (_, simulated, backend) in prepared.items()}
 
 
 def _timed(call) -> float:
@@ -103,9 +118,9 @@ def main() -> None:
     print(f"\n{'config':<8} {'backend':<9} {'simulated s':>12} {'simulate ms':>12} "
           f"{'per sim. s':>11} {'scores ms':>10} {'per sim. s':>11} {'loss ms':>8} "
           f"{'per sim. s':>11} {'on traces':>10} {'per sim. s':>11}   (ms per candidate)")
-    for name, config, asked in [(name, config, "compiled") for name, config in CONFIGS.items()] \
-            + [("linear", CONFIGS["linear"], "numpy")]:
-        *times, simulated, backend = per_candidate(config, asked)
+    jobs = {**{name: (config, "compiled") for name, config in CONFIGS.items()},
+            "linear numpy": (CONFIGS["linear"], "numpy")}
+    for (name, backend), (times, simulated) in per_candidate(jobs).items():
         rows[name, backend] = tuple(time / simulated for time in times)
         print(f"{name:<8} {backend:<9} {simulated:>12.0f}"
               + "".join(f" {time * 1e3:>{width}.3f} {per * 1e3:>11.4f}"
