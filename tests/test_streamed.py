@@ -76,6 +76,31 @@ def test_rows_that_fall_in_the_window_and_rows_that_stand_are_both_checked() -> 
     assert fell.any() and not fell.all()
 
 
+def test_a_plant_with_outputs_that_fails_is_fed_its_frozen_outputs_for_every_metric(
+        tmp_path: Path) -> None:
+    from test_compiled import servo_problem
+
+    problem = servo_problem(tmp_path)
+    every = tuple(Constraint(scenario.name, signal, name, 1.0)
+                  for scenario in problem.scenarios for name in STREAMED
+                  for signal in ("pos" if metrics.METRICS[name].kind == "response" else "f",))
+    problem = dataclasses.replace(problem, constraints=every)
+    values = {**problem.values, "pos.kp": np.array([20.0, 80, 60, 10, 80]),
+              "pos.kd": np.array([4, 0, 0.2, 2, 0.1])}
+    streamed = problem.scores(values)
+    assert isinstance(streamed, MetricTable)
+    expected = problem.assess(problem.simulate(values))
+    assert 0 < expected.fell.sum() < expected.fell.size  # some overshoot past 1.5 m
+    got = problem.assess(streamed)
+    assert len(got.metrics) == len(STREAMED) * 2
+    for key, value in expected.metrics.items():
+        np.testing.assert_array_equal(got.metrics[key], value, err_msg=str(key))
+    np.testing.assert_array_equal(got.loss, expected.loss)
+    # a constant of the code given another value: the trace path, simulated on NumPy
+    stiffer = {"stiffness": np.array([4.0, 6.0, 4.0, 6.0, 4.0])}
+    assert isinstance(problem.scores(values, stiffer), TraceMetrics)
+
+
 def test_streamed_metrics_do_not_depend_on_threads_or_on_a_rows_block() -> None:
     problem = compiled_problem(ROOT / "configs" / "linear_third_order_pid.yaml")
     values = problem.candidate_values(np.random.default_rng(1).random((11, problem.space.dim)))
