@@ -283,8 +283,9 @@ class CompiledLoop:
         values = np.full((x0.shape[0], max(slots, 1)), np.nan)
         failed_at = np.empty(x0.shape[0])
         arrays = (np.array(first, dtype=np.intc),
-                  np.array(ints, dtype=np.intc).reshape(len(ints), -1),
-                  np.array(reals, dtype=np.float64).reshape(len(reals), -1),
+                  np.array(ints, dtype=np.intc).reshape(len(ints), 8 + len(STREAMED)
+                                                        + len(_INTEGRALS)),
+                  np.array(reals, dtype=np.float64).reshape(len(reals), 5),
                   np.array(leaves or [(0, 0)], dtype=np.intc),
                   np.ascontiguousarray(schedule.references),
                   np.ascontiguousarray(schedule.t, dtype=np.float64))
