@@ -239,7 +239,8 @@ class Problem:
             per_scenario = np.array([sc.params.get(name, getattr(self.plant, name))
                                      for sc in self.scenarios])
             changes[name] = per_scenario[rows]
-        return dataclasses.replace(self.plant, **changes)
+        # without overrides, the plant itself (replacing would rebuild a linear plant's matrices)
+        return dataclasses.replace(self.plant, **changes) if changes else self.plant
 
     def _channels(self, k: int, terms: tuple[CostTerm, ...]) -> tuple[
             dict[tuple[str, str], Channel], dict[str, tuple[slice, float]]]:
