@@ -16,7 +16,8 @@ Run from the repository root::
   the calls of both configs taking turns so that a changing load slows them alike.
   It prints the times per candidate and per simulated second of a candidate (its
   scenarios' durations summed), the ratios of the robot's times per simulated second to
-  the linear plant's, and how much faster each loss is than on traces; the linear config
+  the linear plant's (by wall time, and by the process's CPU time, which a loaded machine
+  disturbs less), and how much faster each loss is than on traces; the linear config
   on ``numpy`` is timed too, for the ratios before the linear plant compiled.
 * ``examples/dc_motor_pid.yaml`` with ``--plugin examples/dc_motor.py``: ``tuner.tune``
   with its budget of 1000 simulations (CMA-ES, popsize 32), without the feasibility check,
@@ -76,23 +77,25 @@ def calls(config: Path, backend: str) -> tuple[list[Callable[[], object]], float
 
 
 def per_candidate(jobs: dict[str, tuple[Path, str]]) -> dict[tuple[str, str], tuple[
-        list[float], float]]:
-    """Best wall times per candidate (s) of each job's ``calls``, and its simulated s per
-    candidate, by (job, backend). The calls of all jobs take turns, REPEATS rounds, so a
-    changing load slows them alike."""
+        list[float], list[float], float]]:
+    """Best wall and CPU times (the process's, all threads) per candidate (s) of each job's
+    ``calls``, and its simulated s per candidate, by (job, backend). The calls of all jobs
+    take turns, REPEATS rounds, so a changing load slows them alike."""
     prepared = {name: calls(config, backend) for name, (config, backend) in jobs.items()}
-    best = {name: [np.inf] * len(timed) for name, (timed, _, _) in prepared.items()}
+    best = {name: [(np.inf, np.inf)] * len(timed) for name, (timed, _, _) in prepared.items()}
     for _ in range(REPEATS):
         for name, (timed, _, _) in prepared.items():
-            best[name] = [min(b, _timed(call)) for b, call in zip(best[name], timed)]
-    return {(name.split()[0], backend): ([b / K for b in best[name]], simulated)
+            best[name] = [tuple(map(min, b, _timed(call))) for b, call in zip(best[name], timed)]
+    return {(name.split()[0], backend): ([w / K for w, _ in best[name]],
+                                         [c / K for _, c in best[name]], simulated)
             for name, (_, simulated, backend) in prepared.items()}
 
 
-def _timed(call) -> float:
-    start = time.perf_counter()
+def _timed(call: Callable[[], object]) -> tuple[float, float]:
+    """Wall and CPU time of ``call()``, s."""
+    start, cpu = time.perf_counter(), time.process_time()
     call()
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def servo_tuning() -> tuple[float, int, str]:
@@ -120,8 +123,10 @@ def main() -> None:
           f"{'per sim. s':>11} {'on traces':>10} {'per sim. s':>11}   (ms per candidate)")
     jobs = {**{name: (config, "compiled") for name, config in CONFIGS.items()},
             "linear numpy": (CONFIGS["linear"], "numpy")}
-    for (name, backend), (times, simulated) in per_candidate(jobs).items():
+    cpu = {}
+    for (name, backend), (times, cpu_times, simulated) in per_candidate(jobs).items():
         rows[name, backend] = tuple(time / simulated for time in times)
+        cpu[name, backend] = tuple(time / simulated for time in cpu_times)
         print(f"{name:<8} {backend:<9} {simulated:>12.0f}"
               + "".join(f" {time * 1e3:>{width}.3f} {per * 1e3:>11.4f}"
                         for time, per, width in zip(times, rows[name, backend],
@@ -131,8 +136,10 @@ def main() -> None:
     for what, i in (("simulation", 0), ("scores", 1), ("loss", 2), ("loss on traces", 3)):
         ratio = rows["robot", "compiled"][i] / rows["linear", "compiled"][i]
         before = rows["robot", "compiled"][i] / rows["linear", "numpy"][i]
+        by_cpu = cpu["robot", "compiled"][i] / cpu["linear", "compiled"][i]
         print(f"{what} per simulated second, compiled: the linear plant is {ratio:.2f}x as fast "
-              f"as the robot (target: at least 5x; linear on numpy: {before:.2f}x)")
+              f"as the robot (by CPU time {by_cpu:.2f}x; target: at least 5x; linear on numpy: "
+              f"{before:.2f}x)")
     wall, simulations, loss = servo_tuning()
     print(f"DC motor servo (2 states): {simulations} simulations tuned in {wall:.2f} s, "
           f"loss {loss} (target: under 2 s)")
