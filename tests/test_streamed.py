@@ -14,6 +14,7 @@ from tuner.objectives import metrics
 from tuner.objectives.specs import Constraint, MetricTable, TraceMetrics
 from tuner.problem.build import build
 from tuner.problem.problem import Problem
+from tuner.simulation import compiled
 from tuner.simulation.compiled import STREAMED, compiler_available, obstacle, pairwise_leaves
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,8 +78,10 @@ def test_rows_that_fall_in_the_window_and_rows_that_stand_are_both_checked() -> 
 
 
 def test_a_plant_with_outputs_that_fails_is_fed_its_frozen_outputs_for_every_metric(
-        tmp_path: Path) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     from test_compiled import servo_problem
+
+    monkeypatch.setattr(compiled, "_warned", set())  # the fallback below warns, once a process
 
     problem = servo_problem(tmp_path)
     every = tuple(Constraint(scenario.name, signal, name, 1.0)
@@ -99,6 +102,7 @@ def test_a_plant_with_outputs_that_fails_is_fed_its_frozen_outputs_for_every_met
     # a constant of the code given another value: the trace path, simulated on NumPy
     stiffer = {"stiffness": np.array([4.0, 6.0, 4.0, 6.0, 4.0])}
     assert isinstance(problem.scores(values, stiffer), TraceMetrics)
+    assert "plant field 'stiffness' differs" in capsys.readouterr().err
 
 
 def test_streamed_metrics_do_not_depend_on_threads_or_on_a_rows_block() -> None:
