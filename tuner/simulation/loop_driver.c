@@ -1,8 +1,8 @@
 /* The driver of the compiled closed loop: runs the generated sample_lanes over blocks of
    LANES rows (OpenMP threads over the blocks) and over the samples, freezing a row that leaves
    its state limits or stops being finite. tuner/simulation/compiled.py prepends <math.h>,
-   <stdlib.h>, the #defines of LANES, NZ, NX, NP, NR, ND, NQ, NU, NY and NL (loops) and the
-   generated sample_lanes (and, for a plant with NY > 0 outputs, outputs_lanes:
+   <stdlib.h>, <string.h>, the #defines of LANES, NZ, NX, NP, NR, ND, NQ, NU, NY and NL (loops),
+   the generated sample_lanes (and, for a plant with NY > 0 outputs, outputs_lanes:
    y = outputs(x, u, q)). With outputs, the sample's last NU states are the inputs held since
    the sample before, and ys receives y_k = outputs(x_k, u_{k-1}); after a failure at sample k,
    the outputs of the frozen state under the frozen inputs.
