@@ -7,14 +7,18 @@ Run from the repository root::
 
 * ``configs/linear_third_order_pid.yaml`` (1/(s+1)^3, a 15 s and a 20 s scenario at
   10 ms) and ``configs/balancing_robot_pid.yaml`` (two 10 s scenarios at 10 ms), each on
-  ``simulation.backend: compiled``: ``Problem.simulate`` alone and ``Problem.loss``
-  (simulation, metrics, loss and stability screen: what a search pays) on one batch of
-  K = 64 candidates drawn uniformly from the search space (seeded), best of 5 calls each
-  after one warm-up call (which also builds the library). It prints both times per
-  candidate and per simulated second of a candidate (its scenarios' durations summed),
-  and the ratios of the robot's times per simulated second to the linear plant's; the
-  linear config on ``numpy`` is timed too, for the ratios before the linear plant
-  compiled.
+  ``simulation.backend: compiled``: ``Problem.simulate`` alone (the traces),
+  ``Problem.scores`` alone (the search's metrics, computed as the simulation runs on the
+  compiled backend), ``Problem.loss`` (scores, loss and stability screen: what a search
+  pays) and the same loss computed on traces (``Problem.simulate``, as before the metrics
+  were streamed) on one batch of K = 64 candidates drawn uniformly from the search space
+  (seeded), best of 15 calls each after one warm-up call (which also builds the library),
+  the calls of both configs taking turns so that a changing load slows them alike.
+  It prints the times per candidate and per simulated second of a candidate (its
+  scenarios' durations summed), the ratios of the robot's times per simulated second to
+  the linear plant's (by wall time, and by the process's CPU time, which a loaded machine
+  disturbs less), and how much faster each loss is than on traces; the linear config
+  on ``numpy`` is timed too, for the ratios before the linear plant compiled.
 * ``examples/dc_motor_pid.yaml`` with ``--plugin examples/dc_motor.py``: ``tuner.tune``
   with its budget of 1000 simulations (CMA-ES, popsize 32), without the feasibility check,
   the baselines or the report, after one warm-up run that builds the library; wall time
@@ -31,6 +35,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import yaml
@@ -39,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import tuner  # noqa: E402
+from tuner.objectives.specs import TraceMetrics  # noqa: E402
 from tuner.simulation.compiled import default_threads  # noqa: E402
 from tuner.plants.plugins import load_plugins  # noqa: E402
 from tuner.spec import load_text  # noqa: E402
@@ -48,28 +54,48 @@ CONFIGS = {"linear": ROOT / "configs" / "linear_third_order_pid.yaml",
 SERVO = ROOT / "examples" / "dc_motor_pid.yaml"
 PLUGIN = ROOT / "examples" / "dc_motor.py"
 K = 64
-REPEATS = 5
+REPEATS = 15
 
 
-def per_candidate(config: Path, backend: str) -> tuple[float, float, float, str]:
-    """Best wall times of ``Problem.simulate`` and of ``Problem.loss`` per candidate, s;
-    simulated s per candidate; the backend that ran."""
+def calls(config: Path, backend: str) -> tuple[list[Callable[[], object]], float, str]:
+    """``Problem.simulate``, ``Problem.scores``, ``Problem.loss`` and the loss on traces of
+    one batch, each warmed up; simulated s per candidate; the backend that runs."""
     document = yaml.safe_load(config.read_text())
     document["simulation"]["backend"] = backend
     problem = tuner.build_problem(load_text(yaml.safe_dump(document), source=config))
+    traced = tuner.build_problem(load_text(yaml.safe_dump(document), source=config))
+    # the loss as it was computed before the metrics were streamed: on traces
+    object.__setattr__(traced, "scores", lambda values, plant_values=None: TraceMetrics(
+        traced.simulate(values, plant_values)))
     z = np.random.default_rng(0).uniform(size=(K, problem.space.dim))
     values = problem.candidate_values(z)
-    problem.loss(z)  # warm-up: builds (or loads) the compiled library, the stability screen
-    simulation = min(_timed(lambda: problem.simulate(values)) for _ in range(REPEATS))
-    loss = min(_timed(lambda: problem.loss(z)) for _ in range(REPEATS))
-    simulated = sum(sc.duration for sc in problem.scenarios)
-    return simulation / K, loss / K, simulated, problem.backend
+    timed = [lambda: problem.simulate(values), lambda: problem.scores(values),
+             lambda: problem.loss(z), lambda: traced.loss(z)]
+    for call in timed:  # warm-up: builds (or loads) the compiled library, the stability screen
+        call()
+    return timed, sum(sc.duration for sc in problem.scenarios), problem.backend
 
 
-def _timed(call) -> float:
-    start = time.perf_counter()
+def per_candidate(jobs: dict[str, tuple[Path, str]]) -> dict[tuple[str, str], tuple[
+        list[float], list[float], float]]:
+    """Best wall and CPU times (the process's, all threads) per candidate (s) of each job's
+    ``calls``, and its simulated s per candidate, by (job, backend). The calls of all jobs
+    take turns, REPEATS rounds, so a changing load slows them alike."""
+    prepared = {name: calls(config, backend) for name, (config, backend) in jobs.items()}
+    best = {name: [(np.inf, np.inf)] * len(timed) for name, (timed, _, _) in prepared.items()}
+    for _ in range(REPEATS):
+        for name, (timed, _, _) in prepared.items():
+            best[name] = [tuple(map(min, b, _timed(call))) for b, call in zip(best[name], timed)]
+    return {(name.split()[0], backend): ([w / K for w, _ in best[name]],
+                                         [c / K for _, c in best[name]], simulated)
+            for name, (_, simulated, backend) in prepared.items()}
+
+
+def _timed(call: Callable[[], object]) -> tuple[float, float]:
+    """Wall and CPU time of ``call()``, s."""
+    start, cpu = time.perf_counter(), time.process_time()
     call()
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def servo_tuning() -> tuple[float, int, str]:
@@ -93,19 +119,27 @@ def main() -> None:
           f"{load[2]:.2f}")
     rows = {}
     print(f"\n{'config':<8} {'backend':<9} {'simulated s':>12} {'simulate ms':>12} "
-          f"{'per simulated s':>16} {'loss ms':>8} {'per simulated s':>16}")
-    for name, config, asked in [(name, config, "compiled") for name, config in CONFIGS.items()] \
-            + [("linear", CONFIGS["linear"], "numpy")]:
-        simulation, loss, simulated, backend = per_candidate(config, asked)
-        rows[name, backend] = (simulation / simulated, loss / simulated)
-        print(f"{name:<8} {backend:<9} {simulated:>12.0f} {simulation * 1e3:>12.3f} "
-              f"{rows[name, backend][0] * 1e3:>16.4f} {loss * 1e3:>8.3f} "
-              f"{rows[name, backend][1] * 1e3:>16.4f}")
-    for what, i in (("simulation", 0), ("loss", 1)):
+          f"{'per sim. s':>11} {'scores ms':>10} {'per sim. s':>11} {'loss ms':>8} "
+          f"{'per sim. s':>11} {'on traces':>10} {'per sim. s':>11}   (ms per candidate)")
+    jobs = {**{name: (config, "compiled") for name, config in CONFIGS.items()},
+            "linear numpy": (CONFIGS["linear"], "numpy")}
+    cpu = {}
+    for (name, backend), (times, cpu_times, simulated) in per_candidate(jobs).items():
+        rows[name, backend] = tuple(time / simulated for time in times)
+        cpu[name, backend] = tuple(time / simulated for time in cpu_times)
+        print(f"{name:<8} {backend:<9} {simulated:>12.0f}"
+              + "".join(f" {time * 1e3:>{width}.3f} {per * 1e3:>11.4f}"
+                        for time, per, width in zip(times, rows[name, backend],
+                                                    (12, 10, 8, 10))))
+    for (name, backend), per in rows.items():
+        print(f"{name} on {backend}: the loss is {per[3] / per[2]:.2f}x as fast as on traces")
+    for what, i in (("simulation", 0), ("scores", 1), ("loss", 2), ("loss on traces", 3)):
         ratio = rows["robot", "compiled"][i] / rows["linear", "compiled"][i]
         before = rows["robot", "compiled"][i] / rows["linear", "numpy"][i]
+        by_cpu = cpu["robot", "compiled"][i] / cpu["linear", "compiled"][i]
         print(f"{what} per simulated second, compiled: the linear plant is {ratio:.2f}x as fast "
-              f"as the robot (target: at least 5x; linear on numpy: {before:.2f}x)")
+              f"as the robot (by CPU time {by_cpu:.2f}x; target: at least 5x; linear on numpy: "
+              f"{before:.2f}x)")
     wall, simulations, loss = servo_tuning()
     print(f"DC motor servo (2 states): {simulations} simulations tuned in {wall:.2f} s, "
           f"loss {loss} (target: under 2 s)")
