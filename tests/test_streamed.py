@@ -55,7 +55,10 @@ def test_streamed_metrics_and_loss_equal_the_trace_paths_on_every_shipped_config
     problem = compiled_problem(config)
     values = candidates(problem, config)
     streamed = problem.scores(values)
-    assert isinstance(streamed, MetricTable)
+    kernel = all(c.metric in STREAMED for c in problem.constraints) \
+        and all(t.metric in STREAMED for t in problem.cost)
+    # a metric the kernel does not compute (an envelope) is scored on the trace instead
+    assert isinstance(streamed, MetricTable if kernel else TraceMetrics)
     expected = problem.assess(problem.simulate(values), tightened=True)
     got = problem.assess(streamed, tightened=True)
     assert got.metrics.keys() == expected.metrics.keys()
@@ -91,7 +94,10 @@ def test_a_plant_with_outputs_that_fails_is_fed_its_frozen_outputs_for_every_met
     values = {**problem.values, "pos.kp": np.array([20.0, 80, 60, 10, 80]),
               "pos.kd": np.array([4, 0, 0.2, 2, 0.1])}
     streamed = problem.scores(values)
-    assert isinstance(streamed, MetricTable)
+    kernel = all(c.metric in STREAMED for c in problem.constraints) \
+        and all(t.metric in STREAMED for t in problem.cost)
+    # a metric the kernel does not compute (an envelope) is scored on the trace instead
+    assert isinstance(streamed, MetricTable if kernel else TraceMetrics)
     expected = problem.assess(problem.simulate(values))
     assert 0 < expected.fell.sum() < expected.fell.size  # some overshoot past 1.5 m
     got = problem.assess(streamed)
