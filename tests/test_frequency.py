@@ -1,0 +1,173 @@
+"""Frequency-domain margins, peaks, crossover and bandwidth of the sampled loops, against
+python-control on the same discrete loop and against a first-order plant worked by hand."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+import scipy.optimize
+
+from tuner import spec as spec_module
+from tuner.analysis import frequency
+from tuner.analysis.linear import (closed_loop_system, frequency_grid, linearise,
+                                   loop_transfers, operating_state, pid_transfer,
+                                   sampled_plant)
+from tuner.problem.build import build
+from tuner.spec import read_gains_file
+
+ROOT = Path(__file__).resolve().parents[1]
+LINEAR = ROOT / "configs" / "linear_third_order_pid.yaml"
+CASES = {
+    "linear": (LINEAR, {"pid.kp": 2.0, "pid.ki": 0.8, "pid.kd": 1.5}),
+    "robot": (ROOT / "configs" / "balancing_robot_pid.yaml",
+              ROOT / "configs" / "gains" / "balancing_robot_pid_tuned.yaml"),
+    "pendulum": (ROOT / "configs" / "double_pendulum_pdpid.yaml",
+                 ROOT / "configs" / "gains" / "double_pendulum_pdpid_tuned.yaml"),
+}
+
+
+def _case(name: str):
+    config, gains = CASES[name]
+    problem = build(spec_module.load(config))
+    values = dict(problem.values)
+    if isinstance(gains, Path):
+        values.update(read_gains_file(gains, tuple(values)))
+    else:
+        values.update(gains)
+    return problem, values
+
+
+def _quantities(problem, values) -> dict[str, np.ndarray]:
+    responses = frequency.LoopResponses.of(problem, values, frequency.plants_of(problem),
+                                           np.zeros(1, dtype=int))
+    return {k: v[0] for k, v in frequency.loop_quantities(responses).items()}
+
+
+def _response(system, omega: np.ndarray) -> np.ndarray:
+    return np.asarray(control.ss(system)(np.exp(1j * omega * system.dt))).reshape(-1)
+
+
+def _dense_peak(system, dt: float) -> float:
+    """``max |system|`` over ``frequency_grid``'s range: its largest point, then scipy's
+    bounded search between the neighbours."""
+    grid = frequency_grid(dt)
+    i = int(np.argmax(np.abs(_response(system, grid))))
+    low, high = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+    found = scipy.optimize.minimize_scalar(
+        lambda w: -abs(_response(system, np.array([w]))[0]), bounds=(low, high),
+        method="bounded", options={"xatol": 1e-10 * high})
+    return max(-found.fun, *np.abs(_response(system, np.array([low, high]))))
+
+
+def _bandwidth(system, dt: float) -> float:
+    """python-control's definition (``bandwidth``: the first 3 dB drop below the zero-frequency
+    gain), on the response at ``z = exp(j w dt)``; the zero-frequency gain is taken just off
+    ``z = 1``, since a mode there that ``system`` neither excites nor shows (an uncontrolled
+    heading) leaves ``dcgain`` NaN."""
+    level = abs(_response(system, np.array([frequency.DC / dt]))[0]) * 10 ** (-3 / 20)
+    grid = frequency_grid(dt)
+    below = np.flatnonzero(np.abs(_response(system, grid)) < level)
+    if not below.size:
+        return math.inf
+    i = below[0]
+    if i == 0:
+        return float(grid[0])
+    return scipy.optimize.brentq(lambda w: abs(_response(system, np.array([w]))[0]) - level,
+                                 grid[i - 1], grid[i], xtol=1e-14, rtol=1e-14)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_agrees_with_python_control(name):
+    problem, values = _case(name)
+    lin = linearise(problem, operating_state(problem))
+    dt = problem.controller.dt
+    ours = _quantities(problem, values)
+    closed = closed_loop_system(problem, values, lin)
+    assert np.abs(closed.poles()).max() < 1 + frequency.UNSTABLE_TOLERANCE
+    forward = sampled_plant(problem, values, lin)
+    reference = control.append(*[control.ss(control.tf(*loop.reference_transfer(values), dt))
+                                 for loop in problem.controller.loops])
+    controllers = control.append(*[pid_transfer(loop, values)
+                                   for loop in problem.controller.loops])
+    from_reference = control.feedback(forward, controllers, sign=-1) * reference
+    for j, (c, g) in enumerate(loop_transfers(problem, values, lin)):
+        transfer = control.ss(c) * g
+        gm, pm, _, _, wgc, _ = control.stability_margins(frequency_data_of(transfer))
+        np.testing.assert_allclose(ours["gain_margin"][j], 20 * np.log10(gm), rtol=1e-6)
+        np.testing.assert_allclose(ours["phase_margin"][j], pm, rtol=1e-6)
+        np.testing.assert_allclose(ours["crossover"][j], wgc, rtol=1e-6)
+        s = control.feedback(control.ss([], [], [], 1.0, dt), transfer, sign=-1)
+        t = control.feedback(transfer, 1, sign=-1)
+        np.testing.assert_allclose(ours["sensitivity_peak"][j], _dense_peak(s, dt), rtol=1e-6)
+        np.testing.assert_allclose(ours["complementary_peak"][j], _dense_peak(t, dt),
+                                   rtol=1e-6)
+        np.testing.assert_allclose(ours["disk_margin"][j],
+                                   1 / _dense_peak(s - 0.5, dt), rtol=1e-6)
+        dc = abs(_response(from_reference[j, j], np.array([frequency.DC / dt]))[0])
+        if dc < frequency.DC_FLOOR:     # the loop does not follow a constant reference
+            assert np.isnan(ours["bandwidth"][j])
+        else:
+            np.testing.assert_allclose(ours["bandwidth"][j],
+                                       _bandwidth(from_reference[j, j], dt), rtol=1e-6)
+
+
+def frequency_data_of(transfer):
+    from tuner.analysis.linear import frequency_data
+
+    return frequency_data(transfer)
+
+
+def test_unstable_loop_is_undefined():
+    problem, values = _case("linear")
+    values["pid.kp"] = 20.0   # beyond the ultimate gain 8
+    ours = _quantities(problem, values)
+    assert all(np.isnan(v).all() for v in ours.values())
+
+
+def test_radii_are_python_controls_poles():
+    for name in CASES:
+        problem, values = _case(name)
+        lin = linearise(problem, operating_state(problem))
+        responses = frequency.LoopResponses.of(problem, values, frequency.plants_of(problem),
+                                               np.zeros(1, dtype=int))
+        poles = closed_loop_system(problem, values, lin).poles()
+        np.testing.assert_allclose(responses.radii()[0], np.abs(poles).max(), rtol=1e-9)
+
+
+def test_first_order_plant_with_a_p_controller():
+    """``G(s) = a / (s + a)`` sampled with a zero-order hold is ``b / (z - p)``, ``p =
+    exp(-a dt)``, ``b = 1 - p``; with ``C = kp`` every quantity has a closed form."""
+    a, kp, dt = 2.0, 3.0, 0.05
+    text = LINEAR.read_text().replace("denominator: [1, 3, 3, 1]", f"denominator: [1, {a}]") \
+        .replace("numerator: [1]", f"numerator: [{a}]").replace("controller:\n  dt: 0.01",
+                                                                f"controller:\n  dt: {dt}") \
+        .replace("simulation:\n  dt: 0.01", f"simulation:\n  dt: {dt}")
+    problem = build(spec_module.load_text(text, LINEAR))
+    values = {**problem.values, "pid.kp": kp, "pid.ki": 0.0, "pid.kd": 0.0}
+    ours = _quantities(problem, values)
+    p = math.exp(-a * dt)
+    b = 1 - p
+    q = p - kp * b
+    theta = math.acos((1 + p * p - (kp * b) ** 2) / (2 * p))   # |L| = 1
+    expected_pm = 180 - math.degrees(np.angle(np.exp(1j * theta) - p))
+    level = 10 ** (-3 / 10)
+    bandwidth = math.acos((1 + q * q - (1 - q) ** 2 / level) / (2 * q)) / dt
+    ends = np.cos(frequency_grid(dt)[[0, -1]] * dt)
+
+    def peak(zero: float, pole: float) -> float:   # max |z - zero| / |z - pole| on the grid
+        return float(np.sqrt((1 + zero ** 2 - 2 * zero * ends)
+                             / (1 + pole ** 2 - 2 * pole * ends)).max())
+
+    np.testing.assert_allclose(ours["phase_margin"][0], expected_pm, rtol=1e-9)
+    np.testing.assert_allclose(ours["crossover"][0], theta / dt, rtol=1e-9)
+    assert ours["gain_margin"][0] == np.inf   # the grid stops short of z = -1
+    np.testing.assert_allclose(ours["bandwidth"][0], bandwidth, rtol=1e-7)
+    np.testing.assert_allclose(ours["sensitivity_peak"][0], peak(p, q), rtol=1e-9)
+    nearest = np.sqrt(1 + q * q - 2 * q * ends).min()           # T = kp b / (z - q)
+    np.testing.assert_allclose(ours["complementary_peak"][0], kp * b / nearest, rtol=1e-9)
+    np.testing.assert_allclose(ours["disk_margin"][0], 1 / (0.5 * peak(p + kp * b, q)),
+                               rtol=1e-9)
