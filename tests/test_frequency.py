@@ -97,7 +97,7 @@ def test_agrees_with_python_control(name):
     for j, (c, g) in enumerate(loop_transfers(problem, values, lin)):
         transfer = control.ss(c) * g
         gm, pm, _, _, wgc, _ = control.stability_margins(frequency_data_of(transfer))
-        np.testing.assert_allclose(ours["gain_margin"][j], 20 * np.log10(gm), rtol=1e-6)
+        np.testing.assert_allclose(ours["gain_margin"][j], abs(20 * np.log10(gm)), rtol=1e-6)
         np.testing.assert_allclose(ours["phase_margin"][j], pm, rtol=1e-6)
         np.testing.assert_allclose(ours["crossover"][j], wgc, rtol=1e-6)
         s = control.feedback(control.ss([], [], [], 1.0, dt), transfer, sign=-1)

@@ -18,8 +18,11 @@ frequency ``pi / dt``:
 
 The quantities (python-control's definitions, ``stability_margins``, ``bandwidth``):
 
-- ``gain_margin``: ``-20 log10 |L_j|`` at the phase crossover (``L_j`` real and
-  negative) whose margin is nearest 0 dB, dB; ``inf`` without a phase crossover;
+- ``gain_margin``: ``|20 log10 |L_j||`` at the phase crossover (``L_j`` real and
+  negative) nearest 0 dB, dB: how far the loop gain may move, up or down, before the
+  closed loop is unstable (python-control's ``gm`` is ``1 / |L_j|`` there: below 1, as
+  for a loop around an unstable plant, the limit is a reduction); ``inf`` without a
+  phase crossover;
 - ``phase_margin``: ``angle(L_j) + 180`` (wrapped to [-180, 180)) at the gain crossover
   (``|L_j| = 1``) with the smallest ``|margin|``, degrees; ``inf`` without one;
 - ``crossover``: the frequency of that gain crossover, rad/s (undefined without one);
@@ -50,6 +53,7 @@ import scipy.linalg
 from tuner.analysis.linear import (Linearisation, frequency_grid, linearise, operating_state,
                                    pid_loops)
 from tuner.controllers.loops import mixing_name
+from tuner.errors import SpecError
 from tuner.controllers.pid import PIDLoop
 from tuner.plants.contract import Plant
 from tuner.simulation.loop_model import LoopModel
@@ -65,9 +69,10 @@ QUANTITIES = {"gain_margin": "dB", "phase_margin": "deg", "disk_margin": "alpha"
               "bandwidth": "rad/s"}
 #: The bandwidth's drop below the zero-frequency gain, dB.
 BANDWIDTH_DROP = -3.0
-#: Bisection and golden-section iterations (each halves, or shrinks by 0.618, a grid cell).
-BISECTIONS = 48
-GOLDEN = 60
+#: Regula falsi steps on a crossing's grid cell, and golden-section steps (each shrinking
+#: the bracket by 0.618) on a peak's two cells: both to about 1e-12 in log w.
+ROOT_STEPS = 16
+GOLDEN = 30
 #: Frequency (rad/s) times dt at which the zero-frequency gain is taken (z = 1 itself is a
 #: pole of an integrating loop; the closed loop is smooth there).
 DC = 1e-7
@@ -112,7 +117,7 @@ def sampled_plant(linearisations: list[Linearisation], dt: float) -> SampledPlan
         n, m = lin.B.shape
         block = np.zeros((n + m, n + m))
         block[:n, :n], block[:n, n:] = lin.A, lin.B
-        held = scipy.linalg.expm(block * dt)
+        held = scipy.linalg.expm(block * dt) if np.isfinite(block).all() else block
         ads.append(held[:n, :n])
         bds.append(held[:n, n:])
     return SampledPlant(np.array(ads), np.array(bds), np.array([l.C for l in linearisations]),
@@ -121,10 +126,24 @@ def sampled_plant(linearisations: list[Linearisation], dt: float) -> SampledPlan
 
 def plants_of(problem: LoopModel, plants: list[Plant] | None = None) -> SampledPlant:
     """``plants`` (default: the problem's) linearised at the operating state
-    (``stability.state``) and sampled at the controller's dt."""
+    (``stability.state``) and sampled at the controller's dt.
+
+    A plant that no input holds at rest there gets NaN matrices: every candidate's
+    quantities on it are undefined. The nominal plant must have its operating point
+    (SpecError otherwise).
+    """
     x = operating_state(problem)
-    return sampled_plant([linearise(problem, x, plant) for plant in plants or [problem.plant]],
-                         problem.controller.dt)
+    linearisations = []
+    for i, plant in enumerate(plants or [problem.plant]):
+        try:
+            linearisations.append(linearise(problem, x, plant))
+        except SpecError:
+            if i == 0:
+                raise
+            lin = linearisations[0]
+            linearisations.append(dataclasses.replace(
+                lin, A=np.full_like(lin.A, np.nan), B=np.full_like(lin.B, np.nan)))
+    return sampled_plant(linearisations, problem.controller.dt)
 
 
 def _polyval(coefficients: Any, z: np.ndarray) -> np.ndarray:
@@ -228,10 +247,6 @@ class LoopResponses:
         return {"L": open_loop, "S": 1.0 / (1.0 + open_loop), "T": open_loop / (1.0 + open_loop),
                 "R": reference}
 
-    def response(self, name: str, j: int, w: np.ndarray) -> np.ndarray:
-        """``(N,)`` one response of loop j at ``w`` ``(N,)``, rad/s."""
-        return self.responses(w[:, None])[name][:, 0, j]
-
     # --- stability -------------------------------------------------------------------------
     def radii(self) -> np.ndarray:
         """``(N,)`` spectral radius of each candidate's sampled closed loop.
@@ -277,16 +292,23 @@ class LoopResponses:
 
 def _bisect(function: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
             high: np.ndarray) -> np.ndarray:
-    """Roots of ``function`` (vectorised, ``(N,)``) bracketed in ``[low, high]``, in log w."""
+    """Roots of ``function`` (vectorised, ``(N,)``) bracketed in ``[low, high]``: regula
+    falsi in log w with the Illinois rule (the end that stays has its value halved), which
+    keeps the bracket and converges superlinearly."""
     a, b = np.log(low), np.log(high)
-    fa = function(low)
-    for _ in range(BISECTIONS):
-        m = 0.5 * (a + b)
-        fm = function(np.exp(m))
-        left = np.sign(fm) == np.sign(fa)
-        a, fa = np.where(left, m, a), np.where(left, fm, fa)
-        b = np.where(left, b, m)
-    return np.exp(0.5 * (a + b))
+    fa, fb = function(low), function(high)
+    c = a
+    for _ in range(ROOT_STEPS):
+        with np.errstate(all="ignore"):
+            c = np.where(fb != fa, b - fb * (b - a) / (fb - fa), 0.5 * (a + b))
+        c = np.where(np.isfinite(c) & (c >= np.minimum(a, b)) & (c <= np.maximum(a, b)), c,
+                     0.5 * (a + b))
+        fc = function(np.exp(c))
+        same = np.sign(fc) == np.sign(fb)   # c replaces b; a stays, its value halved
+        fa = np.where(same, 0.5 * fa, fb)
+        a = np.where(same, a, b)
+        b, fb = c, fc
+    return np.exp(c)
 
 
 def _golden(function: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
@@ -312,13 +334,6 @@ def _golden(function: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
     return best, value
 
 
-def _crossings(values: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(rows, cells)``: grid cells ``[i, i + 1]`` where ``values`` ``(N, F)`` changes sign
-    and ``keep`` ``(N, F - 1)`` holds."""
-    change = (np.sign(values[:, :-1]) != np.sign(values[:, 1:])) & keep
-    return np.nonzero(change)
-
-
 def _select(rows: np.ndarray, score: np.ndarray, values: np.ndarray, n: int,
             missing: float) -> np.ndarray:
     """``(n,)`` per row the entry of ``values`` whose ``score`` is smallest among the entries
@@ -332,23 +347,56 @@ def _select(rows: np.ndarray, score: np.ndarray, values: np.ndarray, n: int,
     return out
 
 
-def _peak(responses: LoopResponses, values: np.ndarray, grid: np.ndarray,
-          function: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
-    """``(N,)`` the refined maximum of ``values`` ``(N, F)`` on the grid, ``function(rows,
-    w)`` its value at any frequency."""
-    n = values.shape[0]
-    i = np.argmax(values, axis=1)
-    low, high = grid[np.maximum(i - 1, 0)], grid[np.minimum(i + 1, grid.size - 1)]
-    rows = np.arange(n)
-    return _golden(lambda w: function(rows, w), low, high)[1]
+#: The functions of the response whose roots and peaks are refined, by name.
+_ROOTS: dict[str, Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]] = {
+    "phase": lambda r, level: r["L"].imag,                 # L real: a phase crossover
+    "gain": lambda r, level: np.abs(r["L"]) - 1.0,         # |L| = 1: a gain crossover
+    "bandwidth": lambda r, level: np.abs(r["R"]) - level,  # |R| at the 3 dB level
+}
+_PEAKS: dict[str, Callable[[dict[str, np.ndarray]], np.ndarray]] = {
+    "disk": lambda r: np.abs(r["S"] - 0.5),
+    "sensitivity_peak": lambda r: np.abs(r["S"]),
+    "complementary_peak": lambda r: np.abs(r["T"]),
+}
 
 
-def loop_quantities(responses: LoopResponses, points: int = 2000) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class _Points:
+    """Points to refine: candidate ``rows``, loop ``loops``, what ``kinds`` (indices into a
+    table of functions) and, for a root, the ``levels`` it is at; ``(P,)`` each."""
+
+    rows: np.ndarray
+    loops: np.ndarray
+    kinds: np.ndarray
+    levels: np.ndarray
+
+    def at(self, responses: LoopResponses, w: np.ndarray) -> dict[str, np.ndarray]:
+        """``(P,)`` each response of each point's loop at ``w`` ``(P,)``."""
+        with np.errstate(all="ignore"):
+            found = responses.take(self.rows).responses(w[:, None])
+        index = np.arange(self.rows.size)
+        return {name: value[index, 0, self.loops] for name, value in found.items()}
+
+    def evaluate(self, responses: LoopResponses, w: np.ndarray,
+                 table: list[Callable[..., np.ndarray]], *extra: np.ndarray) -> np.ndarray:
+        """``(P,)`` each point's function of the responses at ``w``."""
+        found = self.at(responses, w)
+        out = np.empty(w.shape)
+        for k, function in enumerate(table):
+            mine = self.kinds == k
+            if mine.any():
+                out[mine] = function({n: v[mine] for n, v in found.items()},
+                                     *(e[mine] for e in extra))
+        return out
+
+
+def loop_quantities(responses: LoopResponses, points: int = 1000) -> dict[str, np.ndarray]:
     """``QUANTITIES`` -> ``(N, L)`` values of every loop (NaN where the closed loop is
     unstable), in the units of ``QUANTITIES``.
 
     ``points``: the grid's size (``frequency_grid``); crossings and peaks are refined
-    off it, so the values do not depend on it unless two crossings share a cell.
+    off it (every loop's and every kind's together, in one batch per step), so the values
+    do not depend on it unless two crossings share a cell.
     """
     grid = frequency_grid(responses.plant.dt, points)
     n, size = responses.gains.shape[:2]
@@ -362,48 +410,67 @@ def loop_quantities(responses: LoopResponses, points: int = 2000) -> dict[str, n
     m = rows_stable.size
     with np.errstate(all="ignore"):
         on_grid = sub.responses(np.broadcast_to(grid, (m, grid.size)), grid)
-        dc = sub.responses(np.full((m, 1), DC / responses.plant.dt))["R"][:, 0]
-    for j in range(size):
-        def at(name: str, rows: np.ndarray, w: np.ndarray, j: int = j) -> np.ndarray:
-            with np.errstate(all="ignore"):
-                return sub.take(rows).response(name, j, w)
+        dc = np.abs(sub.responses(np.full((m, 1), DC / responses.plant.dt))["R"][:, 0])
+    level = dc * 10 ** (BANDWIDTH_DROP / 20)                         # (m, L)
 
-        loop = on_grid["L"][..., j]
-        # phase crossovers: Im L changes sign with Re L < 0
-        rows, cells = _crossings(loop.imag, (loop.real[:, :-1] < 0) | (loop.real[:, 1:] < 0))
-        w180 = _bisect(lambda w: at("L", rows, w).imag, grid[cells], grid[cells + 1])
-        value = at("L", rows, w180)
-        keep = value.real <= 0
-        rows, value = rows[keep], value[keep]
-        with np.errstate(divide="ignore"):
-            gm = -20.0 * np.log10(np.abs(value))
-        out["gain_margin"][rows_stable, j] = _select(rows, np.abs(gm), gm, m, np.inf)
-        # gain crossovers: |L| = 1
-        rows, cells = _crossings(np.abs(loop) - 1.0, np.ones((m, grid.size - 1), dtype=bool))
-        wc = _bisect(lambda w: np.abs(at("L", rows, w)) - 1.0, grid[cells], grid[cells + 1])
-        pm = np.remainder(np.angle(at("L", rows, wc), deg=True), 360.0) - 180.0
-        out["phase_margin"][rows_stable, j] = _select(rows, np.abs(pm), pm, m, np.inf)
-        out["crossover"][rows_stable, j] = _select(rows, np.abs(pm), wc, m, np.nan)
-        # peaks
-        s = on_grid["S"][..., j]
-        disk = _peak(sub, np.abs(s - 0.5), grid, lambda r, w: np.abs(at("S", r, w) - 0.5))
-        out["disk_margin"][rows_stable, j] = 1.0 / disk
-        out["sensitivity_peak"][rows_stable, j] = _peak(
-            sub, np.abs(s), grid, lambda r, w: np.abs(at("S", r, w)))
-        out["complementary_peak"][rows_stable, j] = _peak(
-            sub, np.abs(on_grid["T"][..., j]), grid, lambda r, w: np.abs(at("T", r, w)))
-        # bandwidth: the first drop 3 dB below the zero-frequency gain
-        level = np.abs(dc[:, j]) * 10 ** (BANDWIDTH_DROP / 20)
-        below = np.abs(on_grid["R"][..., j]) < level[:, None]
-        dropped = below.any(axis=1)
-        first = np.argmax(below, axis=1)
-        bandwidth = np.full(m, np.inf)
-        rows = np.flatnonzero(dropped & (first > 0))
-        if rows.size:
-            bandwidth[rows] = _bisect(
-                lambda w: np.abs(at("R", rows, w)) - level[rows], grid[first[rows] - 1],
-                grid[first[rows]])
-        bandwidth[dropped & (first == 0)] = grid[0]
-        bandwidth[~(np.abs(dc[:, j]) >= DC_FLOOR)] = np.nan
-        out["bandwidth"][rows_stable, j] = bandwidth
+    # crossings: sign changes between grid points, refined all at once
+    loop = on_grid["L"]                                              # (m, F, L)
+    tables = {"phase": (loop.imag, (loop.real[:, :-1] < 0) | (loop.real[:, 1:] < 0)),
+              "gain": (np.abs(loop) - 1.0, np.ones(loop.real[:, 1:].shape, dtype=bool))}
+    found = []
+    for k, (kind, (values, keep)) in enumerate(tables.items()):
+        change = (np.sign(values[:, :-1]) != np.sign(values[:, 1:])) & keep
+        rows, cells, loops = np.nonzero(change)
+        found.append((rows, cells, loops, np.full(rows.size, k), np.zeros(rows.size)))
+    below = np.abs(on_grid["R"]) < level[:, None, :]                 # (m, F, L)
+    first = np.argmax(below, axis=1)                                 # (m, L)
+    dropped = below.any(axis=1)
+    rows, loops = np.nonzero(dropped & (first > 0))
+    found.append((rows, first[rows, loops] - 1, loops, np.full(rows.size, 2),
+                  level[rows, loops]))
+    rows, cells, loops, kinds, levels = (np.concatenate(parts) for parts in zip(*found))
+    crossings = _Points(rows, loops, kinds, levels)
+    roots = list(_ROOTS.values())
+    w = _bisect(lambda w: crossings.evaluate(sub, w, roots, levels), grid[cells],
+                grid[cells + 1])
+    value = crossings.at(sub, w)["L"]
+    phase = (kinds == 0) & (value.real <= 0)
+    with np.errstate(divide="ignore"):
+        gm = np.abs(20.0 * np.log10(np.abs(value)))
+    pm = np.remainder(np.angle(value, deg=True), 360.0) - 180.0
+    gain = kinds == 1
+    for j in range(size):
+        mine = loops == j
+        out["gain_margin"][rows_stable, j] = _select(rows[mine & phase], gm[mine & phase],
+                                                     gm[mine & phase], m, np.inf)
+        out["phase_margin"][rows_stable, j] = _select(rows[mine & gain], np.abs(pm[mine & gain]),
+                                                      pm[mine & gain], m, np.inf)
+        out["crossover"][rows_stable, j] = _select(rows[mine & gain], np.abs(pm[mine & gain]),
+                                                   w[mine & gain], m, np.nan)
+    bandwidth = np.full((m, size), np.inf)
+    bandwidth[dropped & (first == 0)] = grid[0]
+    bandwidth[rows[kinds == 2], loops[kinds == 2]] = w[kinds == 2]
+    bandwidth[~(dc >= DC_FLOOR)] = np.nan
+    out["bandwidth"][rows_stable] = bandwidth
+
+    # peaks: golden section about each grid maximum, all at once
+    peaks = list(_PEAKS.values())
+    rows, loops = (a.ravel() for a in np.meshgrid(np.arange(m), np.arange(size),
+                                                  indexing="ij"))
+    parts = []
+    for k, function in enumerate(peaks):
+        i = np.argmax(function(on_grid), axis=1)[rows, loops]
+        parts.append((rows, loops, np.full(rows.size, k), i))
+    rows, loops, kinds, i = (np.concatenate(p) for p in zip(*parts))
+    points = _Points(rows, loops, kinds, np.zeros(rows.size))
+    _, value = _golden(lambda w: points.evaluate(sub, w, peaks),
+                       grid[np.maximum(i - 1, 0)], grid[np.minimum(i + 1, grid.size - 1)])
+    for k, name in enumerate(_PEAKS):
+        mine = kinds == k
+        target = np.zeros((m, size))
+        target[rows[mine], loops[mine]] = value[mine]
+        if name == "disk":
+            out["disk_margin"][rows_stable] = 1.0 / target
+        else:
+            out[name][rows_stable] = target
     return out

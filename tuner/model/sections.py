@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 from tuner.model.signals import Signal
 
-__all__ = ["ChannelSpec", "ScenarioSpec", "CostTerm", "SensorSpec", "StabilitySpec"]
+__all__ = ["ChannelSpec", "ScenarioSpec", "CostTerm", "SensorSpec", "StabilitySpec",
+           "FrequencyBound"]
 
 
 @dataclass(frozen=True)
@@ -91,3 +92,26 @@ class CostTerm:
     signal: str
     weight: float
     scenario: str | None
+
+
+@dataclass(frozen=True)
+class FrequencyBound:
+    """``frequency.<loop>.<quantity>``: ``low <= value <= high`` on one loop's frequency
+    response (``tuner.analysis.frequency.QUANTITIES``: the quantity and its unit).
+
+    Attributes
+    ----------
+    loop
+        The PID loop's name.
+    quantity
+        ``gain_margin`` (dB), ``phase_margin`` (degrees), ``disk_margin``,
+        ``sensitivity_peak``, ``complementary_peak``, ``crossover`` (rad/s) or
+        ``bandwidth`` (rad/s).
+    low, high
+        The bounds, in the quantity's unit (None: that side is free).
+    """
+
+    loop: str
+    quantity: str
+    low: float | None
+    high: float | None

@@ -15,7 +15,8 @@ from tuner.model.space import Parameter, Space
 from tuner.model.uncertainty import TUNING
 from tuner.objectives.specs import Constraint
 from tuner.plants.contract import output_names
-from tuner.problem.problem import NominalLoss, Objective, Problem, RobustLoss, StabilityScreen
+from tuner.problem.problem import (FrequencyConstraints, NominalLoss, Objective, Problem,
+                                   RobustLoss, StabilityScreen)
 from tuner.simulation.compiled import check_backend, varied_fields
 from tuner.simulation.simulate import Schedule
 from tuner.spec import LoopSpec, Spec, Tunable
@@ -129,10 +130,16 @@ def _hardware(spec: Spec, inputs: tuple[str, ...]) -> dict[str, Any]:
 
 
 def _objective(spec: Spec) -> Objective:
-    """The spec's objective: over the robust objective's variants if it has one, screened
-    for linear stability if ``stability.search``."""
+    """The spec's objective: over the robust objective's variants if it has one, then its
+    frequency constraints (over the same plants), screened for linear stability if
+    ``stability.search``."""
     loss = NominalLoss() if spec.robust is None else RobustLoss(spec.robust.aggregate)
-    return Objective(loss, (StabilityScreen(),) if spec.stability.search else ())
+    screens: tuple[FrequencyConstraints | StabilityScreen, ...] = ()
+    if spec.frequency:
+        screens += (FrequencyConstraints(spec.frequency, spec.robust is not None),)
+    if spec.stability.search:
+        screens += (StabilityScreen(),)
+    return Objective(loss, screens)
 
 
 def _loop(spec: LoopSpec, dt: float) -> PIDLoop | FuzzyLoop:

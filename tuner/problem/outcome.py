@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from tuner.model.evaluation import ConstraintResult, Evaluation
-from tuner.objectives.specs import Assessment
-from tuner.problem.problem import Problem
+from tuner.objectives.specs import VIOLATION_CAP, Assessment
+from tuner.problem.problem import FrequencyConstraints, Problem, penalised
 from tuner.objectives.metrics import reported
 from tuner.simulation.simulate import Trace
 
@@ -29,6 +30,10 @@ class Outcome:
         Every controller parameter, by name.
     trace, assessment
         Its simulation and scores.
+    frequency
+        Its frequency constraints (``frequency:``, on the nominal plant), after the
+        time-domain ones: scenario ``frequency``, the loop as the signal, the quantity and
+        its side as the metric (``phase_margin.min``: ``value >= bound``).
     """
 
     problem: Problem
@@ -36,14 +41,17 @@ class Outcome:
     values: dict[str, float]
     trace: Trace
     assessment: Assessment
+    frequency: tuple[ConstraintResult, ...] = ()
 
     @property
     def feasible(self) -> bool:
-        return bool(self.assessment.feasible[0])
+        return bool(self.assessment.feasible[0]) and all(c.passed for c in self.frequency)
 
     @property
     def loss(self) -> float:
-        return float(self.assessment.loss[0])
+        violation = sum(min(max(-c.relative_margin, 0.0), VIOLATION_CAP)
+                        for c in self.frequency)
+        return float(penalised(self.assessment.loss[:1], np.array([violation]))[0])
 
     def failed_at(self) -> dict[str, float | None]:
         """Time each scenario failed, s (None if it did not fail within its duration)."""
@@ -65,7 +73,7 @@ class Outcome:
         constraints = tuple(
             ConstraintResult(c.scenario, c.signal, c.metric, c.bound, float(a.values[0, i]),
                              float(margins[0, i]), float(relative[0, i]), bool(a.passed[0, i]))
-            for i, c in enumerate(a.constraints))
+            for i, c in enumerate(a.constraints)) + self.frequency
         return Evaluation(self.label, dict(self.values), self.feasible, self.loss,
                           float(a.cost[0]), bool(a.fell[0]), self.failed_at(), metrics,
                           constraints)
@@ -75,4 +83,26 @@ def evaluate_outcome(problem: Problem, values: dict[str, float], label: str) -> 
     """Simulate one controller and score it with the report's metrics."""
     batch = {name: np.array([v]) for name, v in values.items()}
     trace, assessment = problem.evaluate(batch, reported())
-    return Outcome(problem, label, {k: float(v) for k, v in values.items()}, trace, assessment)
+    return Outcome(problem, label, {k: float(v) for k, v in values.items()}, trace, assessment,
+                   frequency_results(problem, batch))
+
+
+def frequency_results(problem: Problem, values: dict[str, np.ndarray]) -> tuple[
+        ConstraintResult, ...]:
+    """One candidate's frequency constraints on the nominal plant, with the bounds as
+    written (``value`` NaN, and the side unmet, where the closed loop is unstable)."""
+    terms = [t for t in problem.objective.screens if isinstance(t, FrequencyConstraints)]
+    if not terms:
+        return ()
+    nominal = FrequencyConstraints(terms[0].bounds)
+    found = nominal.values(problem, values)[0]
+    out = []
+    for (bound, side, limit), value in zip(nominal.sides(), found):
+        margin = float(value - limit if side == "min" else limit - value)
+        relative = margin / max(abs(limit), 1e-6)
+        passed = bool(margin >= 0)
+        out.append(ConstraintResult(
+            "frequency", bound.loop, f"{bound.quantity}.{side}", float(limit), float(value),
+            margin, relative if math.isfinite(relative) or relative > 0 else -math.inf,
+            passed))
+    return tuple(out)

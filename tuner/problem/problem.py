@@ -13,7 +13,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tuner.objectives.specs import INFEASIBLE, Assessment, Channel, Constraint, assess
+from tuner.objectives.specs import (FALLEN, INFEASIBLE, VIOLATION_CAP, Assessment, Channel,
+                                    Constraint, assess)
+from tuner.analysis.frequency import LoopResponses, SampledPlant, loop_quantities, plants_of
 from tuner.simulation.compiled import simulator
 from tuner.analysis.stability import UNSTABLE_TOLERANCE, Screen, screen
 from tuner.plants.contract import Plant, output_names
@@ -21,9 +23,10 @@ from tuner.controllers.loops import LoopController
 from tuner.model.signals import Signal
 from tuner.simulation.simulate import Schedule, Trace, simulate
 from tuner.model.space import Space
-from tuner.model.sections import CostTerm, ScenarioSpec, StabilitySpec
+from tuner.model.sections import CostTerm, FrequencyBound, ScenarioSpec, StabilitySpec
 
-__all__ = ["Problem", "Objective", "NominalLoss", "RobustLoss", "StabilityScreen"]
+__all__ = ["Problem", "Objective", "NominalLoss", "RobustLoss", "StabilityScreen",
+           "FrequencyConstraints"]
 
 @dataclass(frozen=True)
 class Problem:
@@ -179,6 +182,15 @@ class Problem:
         staged search has its own)."""
         return screen(self)
 
+    @cached_property
+    def frequency_plant(self) -> SampledPlant:
+        """The sampled linearisation the frequency constraints read: the nominal plant,
+        then the robust objective's variants (`Problem.variants`, nominal first) if any."""
+        count = len(next(iter(self.variants.values()))) if self.variants else 1
+        return plants_of(self, [dataclasses.replace(
+            self.plant, **{n: float(v[i]) for n, v in self.variants.items()})
+            for i in range(count)])
+
     def channels(self) -> dict[tuple[str, str], Channel]:
         """``(scenario, signal) -> Channel`` of every signal the metrics read, for K = 1."""
         return self._channels(1, self.cost)[0]
@@ -284,6 +296,78 @@ class StabilityScreen:
 
 
 @dataclass(frozen=True)
+class FrequencyConstraints:
+    """The spec's ``frequency:`` bounds, scored like the time-domain constraints.
+
+    Each side of a bound is one constraint, named by its YAML path (``frequency.<loop>.
+    <quantity>.min``, ``value >= bound``; ``.max``, ``value <= bound``), tightened by the
+    search margin as the others are (``bound -+ margin * |bound|``). ``robust``: the
+    worst value over the plants of `Problem.frequency_plant` (the robust objective's).
+    A closed loop that is unstable on one of them leaves its values undefined (NaN),
+    which violates every side at the cap (``VIOLATION_CAP``), as a non-finite metric does.
+    """
+
+    bounds: tuple[FrequencyBound, ...]
+    robust: bool = False
+
+    def sides(self) -> tuple[tuple[FrequencyBound, str, float], ...]:
+        """``(bound, "min" or "max", value)`` of every side, in the spec's order."""
+        return tuple((b, side, value) for b in self.bounds
+                     for side, value in (("min", b.low), ("max", b.high)) if value is not None)
+
+    def values(self, problem: Problem, values: dict[str, Any]) -> np.ndarray:
+        """``(K, B)`` each side's quantity (the worst over the plants; NaN: undefined)."""
+        k = _batch_size(values)
+        plant = problem.frequency_plant
+        v = plant.Ad.shape[0] if self.robust else 1
+        tiled = {n: np.tile(np.broadcast_to(np.asarray(x, dtype=float), (k,)), v)
+                 for n, x in values.items()}
+        quantities = loop_quantities(LoopResponses.of(problem, tiled, plant,
+                                                      np.repeat(np.arange(v), k)))
+        names = [loop.name for loop in problem.controller.loops]
+        out = np.empty((k, len(self.sides())))
+        for i, (bound, side, _) in enumerate(self.sides()):
+            per_plant = quantities[bound.quantity][:, names.index(bound.loop)].reshape(v, k)
+            worst = per_plant.min(axis=0) if side == "min" else per_plant.max(axis=0)
+            out[:, i] = np.where(np.isnan(per_plant).any(axis=0), np.nan, worst)
+        return out
+
+    def violation(self, values: np.ndarray, margin: float) -> np.ndarray:
+        """``(K,)`` summed relative violation of ``values`` ``(K, B)`` against the bounds
+        tightened by ``margin`` (a fraction), each side capped at ``VIOLATION_CAP``."""
+        total = np.zeros(values.shape[0])
+        for i, (_, side, bound) in enumerate(self.sides()):
+            sign = 1.0 if side == "max" else -1.0
+            tight = bound - sign * margin * abs(bound)
+            with np.errstate(invalid="ignore"):
+                excess = sign * (values[:, i] - tight) / max(abs(bound), 1e-6)
+            excess = np.where(np.isnan(excess), VIOLATION_CAP, excess)
+            total += np.clip(excess, 0.0, VIOLATION_CAP)
+        return total
+
+    def __call__(self, problem: Problem, values: dict[str, np.ndarray],
+                 losses: np.ndarray) -> np.ndarray:
+        standing = losses < FALLEN
+        if not standing.any():
+            return losses
+        violation = np.zeros(losses.shape)
+        violation[standing] = self.violation(self.values(problem, {
+            n: np.broadcast_to(np.asarray(x, dtype=float), losses.shape)[standing]
+            for n, x in values.items()}), problem.margin)
+        return penalised(losses, violation)
+
+
+def penalised(losses: np.ndarray, violation: np.ndarray) -> np.ndarray:
+    """``losses`` with a further constraint ``violation`` ``(K,)``: a feasible candidate
+    becomes infeasible (``INFEASIBLE + 1e6 violation``), an infeasible one moves up by
+    ``1e6 violation``, one that fell stays (each violation capped at 1000, as in
+    ``tuner.objectives.specs``)."""
+    penalty = 1e6 * np.minimum(violation, 1e3)
+    return np.where((losses >= FALLEN) | (violation <= 0), losses,
+                    np.where(losses < INFEASIBLE, INFEASIBLE, losses) + penalty)
+
+
+@dataclass(frozen=True)
 class Objective:
     """What the optimisers minimise: a time-domain loss, then each screen in turn.
 
@@ -292,11 +376,12 @@ class Objective:
     loss
         On the nominal plant, or over the robust objective's plant variants.
     screens
-        Terms that move candidates up after the loss (the stability screen).
+        Terms that move candidates up after the loss (the frequency constraints, the
+        stability screen).
     """
 
     loss: NominalLoss | RobustLoss = NominalLoss()
-    screens: tuple[StabilityScreen, ...] = ()
+    screens: tuple[FrequencyConstraints | StabilityScreen, ...] = ()
 
     def __call__(self, problem: Problem, values: dict[str, np.ndarray]) -> np.ndarray:
         losses = self.loss(problem, values)

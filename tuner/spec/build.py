@@ -35,8 +35,9 @@ from tuner.spec.fuzzy import read_fuzzy
 from tuner.spec.plant import finite_at_rest, read_plant
 from tuner.spec.safe_yaml import child_path, parse, read_text
 from tuner.spec.sections import (read_baselines, read_executor, read_robust, read_signal,
-                                 read_stability, read_uncertainty, read_value)
-from tuner.model.sections import StabilitySpec
+                                 read_frequency, read_stability, read_uncertainty,
+                                 read_value)
+from tuner.model.sections import FrequencyBound, StabilitySpec
 from tuner.model.uncertainty import RobustObjective, Uncertainty
 from tuner.model.values import Tunable, Value
 from tuner.registry import Entry
@@ -152,7 +153,8 @@ class Spec:
     holds the uncertain plant parameters (``tuner robust``), ``robust`` the robust
     objective built on them, and ``pareto`` the two named costs of ``tuner pareto``
     (empty: none). ``sensors`` maps a measured signal to its sensor, ``rate_limits`` a
-    plant input to its largest change per second (input units per second).
+    plant input to its largest change per second (input units per second). ``frequency``
+    holds the bounds on the PID loops' frequency responses (``tuner.analysis.frequency``).
     """
 
     name: str
@@ -176,6 +178,7 @@ class Spec:
     stability: StabilitySpec
     sensors: dict[str, SensorSpec] = dataclasses.field(default_factory=dict)
     rate_limits: dict[str, float] = dataclasses.field(default_factory=dict)
+    frequency: tuple[FrequencyBound, ...] = ()
 
 
 def load(path: str | Path) -> Spec:
@@ -236,6 +239,11 @@ def load_text(text: str, source: Path | None = None) -> Spec:
             where_terms = child_path("objective.pareto", name)
             pareto[name] = tuple(_cost(term, child_path(where_terms, i), signals, scenarios)
                                  for i, term in enumerate(terms))
+    sensors = _sensors(model.sensors, controller)
+    frequency = read_frequency(
+        model.frequency, {loop.name: loop.type for loop in controller.loops},
+        {loop.name: sensors[loop.measure].delay for loop in controller.loops
+         if loop.measure in sensors}, "frequency")
     baseline = None if model.baseline is None else _reference(
         model.baseline, "baseline", base_dir, "baseline")
     compare = tuple(_reference(item, f"compare[{i}]", base_dir, "compared")
@@ -250,8 +258,8 @@ def load_text(text: str, source: Path | None = None) -> Spec:
         baselines=read_baselines(model.baselines, dynamics, "baselines"),
         uncertainty=uncertainty, robust=robust, pareto=pareto,
         stability=read_stability(model.stability, dynamics, "stability"),
-        sensors=_sensors(model.sensors, controller),
-        rate_limits=_rate_limits(model.actuators, dynamics),
+        sensors=sensors, rate_limits=_rate_limits(model.actuators, dynamics),
+        frequency=frequency,
     )
 
 

@@ -937,6 +937,46 @@ class StabilityModel(Base):
     """Plant parameter overrides screened and checked beside the nominal plant."""
 
 
+class Range(Base):
+    """``min <= value <= max``: one side or both."""
+
+    min: Number | None = None
+    """Lower bound (absent: none)."""
+    max: Number | None = None
+    """Upper bound (absent: none)."""
+
+
+class PositiveRange(Base):
+    """``min <= value <= max`` on a positive quantity: one side or both."""
+
+    min: Positive | None = None
+    """Lower bound (absent: none)."""
+    max: Positive | None = None
+    """Upper bound (absent: none)."""
+
+
+class FrequencyLoopModel(Base):
+    """Bounds on one PID loop's linear frequency response, broken at its output with every
+    other loop closed (``docs/frequency.md``)."""
+
+    gain_margin: PositiveRange | None = None
+    """Gain margin at the phase crossover nearest 0 dB, dB: how far the loop gain may move
+    (up, or down around an unstable plant) before the closed loop is unstable."""
+    phase_margin: Range | None = None
+    """Phase margin at the gain crossover, degrees."""
+    disk_margin: PositiveRange | None = None
+    """Balanced (symmetric) disk margin alpha."""
+    sensitivity_peak: PositiveRange | None = None
+    """Ms, the largest ``|S|`` (``S = 1 / (1 + L)``)."""
+    complementary_peak: PositiveRange | None = None
+    """Mt, the largest ``|T|`` (``T = L / (1 + L)``)."""
+    crossover: PositiveRange | None = None
+    """The gain crossover frequency of the phase margin, rad/s."""
+    bandwidth: PositiveRange | None = None
+    """Where the closed loop from the loop's reference to its measurement falls 3 dB below
+    its zero-frequency gain, rad/s."""
+
+
 class SpecModel(Base):
     """A tuning job: plant, controller, scenarios, objective, optimiser and references."""
 
@@ -974,6 +1014,9 @@ class SpecModel(Base):
     """Uncertain plant parameters, for ``tuner robust`` and ``objective.robust``."""
     stability: StabilityModel = Field(default_factory=StabilityModel)
     """The linear stability screen and check."""
+    frequency: dict[Name, FrequencyLoopModel] = Field(default_factory=dict)
+    """Per PID loop: bounds on its margins, peaks, crossover and bandwidth, on the
+    linearisation at ``stability.state`` (and over ``objective.robust``'s plants)."""
 
 
 class ParallelEquivalent(Base):

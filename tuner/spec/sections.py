@@ -16,7 +16,7 @@ from tuner.spec.settings import ExecutorSpec
 from tuner.model.signals import Signal
 from tuner.spec import schema
 from tuner.spec.safe_yaml import child_path
-from tuner.model.sections import StabilitySpec
+from tuner.model.sections import FrequencyBound, StabilitySpec
 from tuner.maths.ops import NUMPY
 from tuner.plants.contract import failed_state
 from tuner.plants.linear import LinearPlant
@@ -26,7 +26,7 @@ from tuner.model.values import Tunable, Value
 if TYPE_CHECKING:
     from tuner.plants.contract import Plant
 
-__all__ = ["read_value", "read_signal", "read_executor", "read_stability",
+__all__ = ["read_value", "read_signal", "read_executor", "read_stability", "read_frequency",
            "read_uncertainty", "read_robust", "read_baselines"]
 
 
@@ -106,6 +106,42 @@ def read_stability(model: schema.StabilityModel, plant: Plant, path: str) -> Sta
                 raise SpecError(child_path(child_path(child_path(path, "variations"), i), key),
                                 "unknown numeric plant parameter; known: " + listed(numeric))
     return StabilitySpec(model.search, state, tuple(dict(v) for v in model.variations))
+
+
+def read_frequency(models: dict[str, schema.FrequencyLoopModel],
+                   loops: dict[str, str | None], delays: dict[str, int],
+                   path: str) -> tuple[FrequencyBound, ...]:
+    """``frequency:``: per loop, bounds ``{min, max}`` on its frequency-response quantities.
+
+    ``loops`` maps each loop's name to its type (``pid``, ``fuzzy``); ``delays`` each
+    loop's sensor delay in samples. A fuzzy loop has no transfer function and a
+    sensor's delay is not in the linear loop, so both are refused.
+    """
+    out = []
+    for name, model in models.items():
+        where = child_path(path, name)
+        if name not in loops:
+            raise SpecError(where, "unknown loop; loops: " + listed(list(loops)))
+        fuzzy = [loop for loop, kind in loops.items() if kind != "pid"]
+        if fuzzy:
+            raise SpecError(where, f"needs every loop a PID: a fuzzy loop ({fuzzy[0]}) is "
+                                   "nonlinear and has no frequency response")
+        if delays.get(name, 0):
+            raise SpecError(where, "its sensor's delay is not in the linear loop; drop the "
+                                   "delay or the bounds")
+        for quantity in type(model).model_fields:
+            bound = getattr(model, quantity)
+            if bound is None:
+                continue
+            if bound.min is None and bound.max is None:
+                raise SpecError(child_path(where, quantity), "expected min, max or both")
+            if bound.min is not None and bound.max is not None and bound.min > bound.max:
+                raise SpecError(child_path(child_path(where, quantity), "min"),
+                                f"above max ({bound.max:g})")
+            out.append(FrequencyBound(name, quantity, bound.min, bound.max))
+        if not any(getattr(model, q) is not None for q in type(model).model_fields):
+            raise SpecError(where, "expected at least one bound, e.g. phase_margin: {min: 45}")
+    return tuple(out)
 
 
 def read_uncertainty(model: schema.UncertaintyModel, plant_cls: type,
