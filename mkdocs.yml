@@ -21,6 +21,7 @@ nav:
   - Plants of your own: plugins.md
   - "A worked example: a DC motor": plugin-example.md
   - Linear plants and analysis: linear.md
+  - Frequency-domain constraints: frequency.md
   - Baselines: baselines.md
   - Metrics and loss: metrics.md
   - Robustness and Pareto: robustness.md

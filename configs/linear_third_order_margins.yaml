@@ -6,7 +6,9 @@ description: >
   >= 45 degrees, gain margin >= 6 dB and sensitivity peak Ms <= 1.6 (the loop stays
   within 1/1.6 = 0.625 of -1 at every frequency). The time-domain design alone reaches
   Ms = 1.73 (`tuner linearise` on configs/gains/linear_third_order_pid_tuned.yaml: phase
-  margin 45.5 degrees, gain margin 18.1 dB), so the Ms bound is the one that binds.
+  margin 45.5 degrees, gain margin 18.1 dB), so the Ms bound is the one that binds. CMA-ES
+  meets all 11 constraints in 1000 simulations (seed 1): Ms = 1.55, phase margin 54.4
+  degrees at 1.38 rad/s, gain margin 20.7 dB, overshoot 4.8 %, settling in 3.6 s.
 seed: 1
 plant:
   id: linear

@@ -13,6 +13,7 @@ import scipy.optimize
 
 from tuner import spec as spec_module
 from tuner.analysis import frequency
+from tuner.errors import SpecError
 from tuner.analysis.linear import (closed_loop_system, frequency_grid, linearise,
                                    loop_transfers, operating_state, pid_transfer,
                                    sampled_plant)
@@ -171,3 +172,139 @@ def test_first_order_plant_with_a_p_controller():
     np.testing.assert_allclose(ours["complementary_peak"][0], kp * b / nearest, rtol=1e-9)
     np.testing.assert_allclose(ours["disk_margin"][0], 1 / (0.5 * peak(p + kp * b, q)),
                                rtol=1e-9)
+
+
+# --- the spec's frequency section -----------------------------------------------------------
+
+MARGINS = ROOT / "configs" / "linear_third_order_margins.yaml"
+ROBOT = ROOT / "configs" / "balancing_robot_pid.yaml"
+
+
+def _with_frequency(section: str, config: Path = LINEAR):
+    text = config.read_text().replace("objective:\n", section + "objective:\n", 1)
+    return spec_module.load_text(text, config)
+
+
+@pytest.mark.parametrize("section, path, message", [
+    ("frequency:\n  nope: {phase_margin: {min: 45}}\n", "frequency.nope", "unknown loop"),
+    ("frequency:\n  pid: {phase_margin: {min: 50, max: 40}}\n",
+     "frequency.pid.phase_margin.min", "above max"),
+    ("frequency:\n  pid: {sensitivity_peak: {max: -1.6}}\n",
+     "frequency.pid.sensitivity_peak.max", "expected a positive number"),
+    ("frequency:\n  pid: {phase_margin: {}}\n", "frequency.pid.phase_margin",
+     "expected min, max or both"),
+    ("frequency:\n  pid: {}\n", "frequency.pid", "at least one bound"),
+    ("frequency:\n  pid: {margin: {min: 1}}\n", "frequency.pid.margin",
+     "did you mean 'gain_margin'"),
+    ("frequency:\n  pid: {crossover: {min: 1, low: 2}}\n", "frequency.pid.crossover.low",
+     "unknown key"),
+    ("sensors: {y: {delay: 0.02}}\nfrequency:\n  pid: {phase_margin: {min: 45}}\n",
+     "frequency.pid", "delay"),
+])
+def test_bad_frequency_sections_name_their_path(section, path, message):
+    with pytest.raises(SpecError) as caught:
+        _with_frequency(section)
+    line = str(caught.value)
+    assert line.startswith(f"{path}: ") and message in line and "\n" not in line, line
+
+
+def test_a_fuzzy_loop_refuses_frequency_bounds():
+    config = ROOT / "configs" / "balancing_robot_flc.yaml"
+    with pytest.raises(SpecError) as caught:
+        _with_frequency("frequency:\n  position: {phase_margin: {min: 30}}\n", config)
+    assert str(caught.value).startswith("frequency.position: needs every loop a PID")
+
+
+def test_bad_section_exits_2_with_one_line(tmp_path, capsys):
+    from tuner.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(LINEAR.read_text().replace(
+        "objective:\n", "frequency:\n  pid: {gain_margin: {min: -6}}\n" "objective:\n", 1)
+        .replace("gains/", str(ROOT / "configs" / "gains") + "/"))
+    assert main(["check", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: frequency.pid.gain_margin.min: "), err
+
+
+# --- the loss, the evaluation and the robust objective ------------------------------------
+
+def _term(problem):
+    from tuner.problem.problem import FrequencyConstraints
+
+    return next(t for t in problem.objective.screens if isinstance(t, FrequencyConstraints))
+
+
+def test_the_loss_counts_each_side_as_a_constraint():
+    problem = build(spec_module.load(MARGINS))
+    term = _term(problem)
+    assert [(b.quantity, side, limit) for b, side, limit in term.sides()] == [
+        ("gain_margin", "min", 6.0), ("phase_margin", "min", 45.0),
+        ("sensitivity_peak", "max", 1.6)]
+    base = {**problem.values, "pid.ki": 0.8}
+    gains = {"meets": {"pid.kp": 2.0, "pid.kd": 1.5},       # Ms 1.31, PM 70, GM 26 dB
+             "ms": {"pid.kp": 4.9257, "pid.kd": 3.5731, "pid.ki": 0.9493},
+             "unstable": {"pid.kp": 20.0, "pid.kd": 0.0}}
+    batch = {n: np.array([{**base, **g}[n] for g in gains.values()]) for n in base}
+    values = term.values(problem, batch)
+    single = _quantities(problem, {**base, **gains["ms"]})
+    np.testing.assert_array_equal(values[1], [single["gain_margin"][0],
+                                              single["phase_margin"][0],
+                                              single["sensitivity_peak"][0]])
+    assert np.isnan(values[2]).all()
+    violation = term.violation(values, margin=0.0)
+    assert violation[0] == 0.0
+    np.testing.assert_allclose(violation[1], (single["sensitivity_peak"][0] - 1.6) / 1.6)
+    assert violation[2] == 3 * 10.0          # undefined: every side at the cap
+    # the search's margin tightens min sides up and max sides down
+    tight = term.violation(np.array([[6.1, 46.0, 1.58]]), margin=0.03)
+    np.testing.assert_allclose(tight, [(6.18 - 6.1) / 6 + (46.35 - 46) / 45
+                                       + (1.58 - 1.552) / 1.6])
+    losses = np.array([5.0, 5.0, 2e7])
+    from tuner.problem.problem import INFEASIBLE
+
+    out = term(problem, batch, losses)
+    assert out[0] == 5.0
+    np.testing.assert_allclose(out[1], INFEASIBLE + 1e6 * term.violation(values[1:2],
+                                                                           problem.margin)[0])
+    assert out[2] == 2e7 + 1e6 * 30.0
+
+
+def test_the_evaluation_has_a_row_per_side():
+    from tuner.problem.outcome import evaluate_outcome
+
+    problem = build(spec_module.load(MARGINS))
+    values = {**problem.values, "pid.kp": 4.9257, "pid.ki": 0.9493, "pid.kd": 3.5731}
+    evaluation = evaluate_outcome(problem, values, "tuned").evaluation()
+    rows = [c for c in evaluation.constraints if c.scenario == "frequency"]
+    assert [(c.signal, c.metric, c.passed) for c in rows] == [
+        ("pid", "gain_margin.min", True), ("pid", "phase_margin.min", True),
+        ("pid", "sensitivity_peak.max", False)]
+    single = _quantities(problem, values)
+    assert rows[1].margin == pytest.approx(single["phase_margin"][0] - 45)
+    assert rows[2].margin == pytest.approx(1.6 - single["sensitivity_peak"][0])
+    assert not evaluation.feasible
+
+
+def test_robust_takes_the_worst_over_the_variants():
+    import dataclasses
+
+    config = ROOT / "configs" / "balancing_robot_pid_robust.yaml"
+    problem = build(_with_frequency("frequency:\n  tilt: {phase_margin: {min: 10}, "
+                                    "sensitivity_peak: {max: 5}}\n", config))
+    term = _term(problem)
+    assert term.robust
+    values = dict(problem.values)
+    values.update(read_gains_file(CASES["robot"][1], tuple(values)))
+    per_plant = term.on_plants(problem, values)
+    masses = problem.variants["Mp"]
+    assert per_plant.shape == (masses.size, 1, 2)
+    for i, mass in enumerate(masses):
+        alone = frequency.plants_of(problem, [dataclasses.replace(problem.plant, Mp=mass)])
+        q = frequency.loop_quantities(frequency.LoopResponses.of(
+            problem, values, alone, np.zeros(1, dtype=int)))
+        np.testing.assert_allclose(per_plant[i, 0], [q["phase_margin"][0, 1],
+                                                     q["sensitivity_peak"][0, 1]], rtol=1e-12)
+    assert np.ptp(per_plant[:, 0, 0]) > 0.1     # the mass moves the margin
+    worst = term.values(problem, values)[0]
+    np.testing.assert_allclose(worst, [per_plant[:, 0, 0].min(), per_plant[:, 0, 1].max()])

@@ -318,10 +318,13 @@ def cmd_robust(args: argparse.Namespace) -> int:
 
     done = api.robust(args.target, gains=args.gains, samples=args.samples, out=_path(args.out))
     for r in done.results:
-        print(f"  {r.label}: meets every constraint on {100 * r.assessment.feasible.mean():.1f} % "
+        print(f"  {r.label}: meets every constraint on {100 * r.feasible.mean():.1f} % "
               f"of {done.samples} sampled plants, falls on {100 * r.assessment.fell.mean():.1f} %")
+        for name, bound, _, value, _ in r.frequency_rows():
+            worst = "undefined (closed loop unstable)" if value != value else f"{value:.4g}"
+            print(f"    worst {name} over the samples: {worst} (bound {bound})")
     print(f"records: {done.run_dir}")
-    return EXIT_OK if done.results[-1].assessment.feasible.all() else EXIT_NOT_MET
+    return EXIT_OK if done.results[-1].feasible.all() else EXIT_NOT_MET
 
 
 def cmd_pareto(args: argparse.Namespace) -> int:

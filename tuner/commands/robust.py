@@ -11,6 +11,7 @@ its parameter values, and plots of the distributions. It writes the report as
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,8 @@ from tuner.errors import SpecError
 from tuner.model.uncertainty import EVALUATION
 from tuner.objectives.specs import Assessment
 from tuner.problem.build import build
-from tuner.problem.problem import Problem
+from tuner.analysis.frequency import plants_of
+from tuner.problem.problem import FrequencyConstraints, Problem
 from tuner.records.folder import new_run_dir, png_bytes, write_csv, write_json
 from tuner.records.summary import load_run
 from tuner.report.document import Block, Bullets, Figure, Heading, Paragraph, Table, literal
@@ -42,10 +44,46 @@ class RobustResult:
         The controller's name.
     assessment
         Its scores, one row per sample (bounds as written).
+    frequency
+        Its frequency constraints (``frequency:``), if the spec has any: each side's
+        bound, as `FrequencyConstraints.sides`.
+    frequency_values
+        ``(N, B)`` each side's value on each sample (NaN: undefined, the closed loop
+        unstable there).
     """
 
     label: str
     assessment: Assessment
+    frequency: FrequencyConstraints | None = None
+    frequency_values: np.ndarray | None = None
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """``(N,)`` True where the sample met every constraint, frequency ones included."""
+        ok = self.assessment.feasible.copy()
+        if self.frequency is not None and self.frequency_values is not None:
+            for i, (_, side, limit) in enumerate(self.frequency.sides()):
+                v = self.frequency_values[:, i]
+                ok &= (v >= limit) if side == "min" else (v <= limit)
+        return ok
+
+    def frequency_rows(self) -> list[tuple[str, str, float, float, int]]:
+        """Per side: its name, its bound (``≥ 45``), the fraction of samples meeting it,
+        its worst value over the samples (NaN: undefined on some sample) and the worst
+        sample (the first undefined one, if any)."""
+        if self.frequency is None or self.frequency_values is None:
+            return []
+        out = []
+        for i, (bound, side, limit) in enumerate(self.frequency.sides()):
+            v = self.frequency_values[:, i]
+            met = v >= limit if side == "min" else v <= limit
+            undefined = np.isnan(v)
+            worst = int(np.argmax(undefined)) if undefined.any() else int(
+                np.argmin(v) if side == "min" else np.argmax(v))
+            out.append((f"frequency.{bound.loop}.{bound.quantity}.{side}",
+                        f"{'≥' if side == 'min' else '≤'} {limit:g}", float(met.mean()),
+                        float(v[worst]), worst))
+        return out
 
     @property
     def met(self) -> np.ndarray:
@@ -66,7 +104,15 @@ def robustness(problem: Problem, values: dict[str, float], label: str,
         raise SpecError("uncertainty.parameters", f"controller {label!r}: its plant has no "
                         f"parameter {', '.join(missing)}")
     batch = {name: np.array([v]) for name, v in values.items()}
-    return RobustResult(label, problem.assess_variants(batch, samples))
+    assessment = problem.assess_variants(batch, samples)
+    terms = [t for t in problem.objective.screens if isinstance(t, FrequencyConstraints)]
+    if not terms:
+        return RobustResult(label, assessment)
+    count = len(next(iter(samples.values())))
+    plants = plants_of(problem, [dataclasses.replace(
+        problem.plant, **{n: float(v[i]) for n, v in samples.items()}) for i in range(count)])
+    return RobustResult(label, assessment, terms[0],
+                        terms[0].on_plants(problem, batch, plants)[:, 0])
 
 
 def run_robust(spec: Spec, problem: Problem,
@@ -102,7 +148,7 @@ def _summary(spec: Spec, results: list[RobustResult],
         a = r.assessment
         worst = r.worst()
         out["controllers"].append({
-            "label": r.label, "fraction_feasible": float(a.feasible.mean()),
+            "label": r.label, "fraction_feasible": float(r.feasible.mean()),
             "fraction_fell": float(a.fell.mean()),
             "worst_sample": int(np.argmax(a.loss)),
             "constraints": [
@@ -111,7 +157,11 @@ def _summary(spec: Spec, results: list[RobustResult],
                  "worst": {"sample": int(worst[i]), "value": float(a.values[worst[i], i]),
                            "fell": bool(a.fell[worst[i]]),
                            "parameters": {n: float(v[worst[i]]) for n, v in drawn.items()}}}
-                for i, c in enumerate(a.constraints)]})
+                for i, c in enumerate(a.constraints)],
+            "frequency": [{"constraint": name, "bound": bound, "fraction_met": met,
+                           "worst": {"sample": w, "value": value,
+                                     "parameters": {n: float(v[w]) for n, v in drawn.items()}}}
+                          for name, bound, met, value, w in r.frequency_rows()]})
     return out
 
 
@@ -150,7 +200,7 @@ def _blocks(spec: Spec, results: list[RobustResult],
         Bullets(tuple(uncertain)),
         Heading(2, "Every constraint met"),
         Table(("Controller", "Samples meeting every constraint", "Samples where it falls"),
-              tuple((literal(r.label), percent(r.assessment.feasible.mean()),
+              tuple((literal(r.label), percent(r.feasible.mean()),
                      percent(r.assessment.fell.mean())) for r in results)),
         Figure("robust_metrics", "Constraint values over the samples, one histogram per "
                "constraint (dashed: its bound; falls left out).",
@@ -168,11 +218,18 @@ def _blocks(spec: Spec, results: list[RobustResult],
             rows.append((literal(_constraint_name(c)), f"≤ {c.bound:g}",
                          percent(r.met[:, i].mean()), value, str(w),
                          *(f"{v[w]:.4g}" for v in drawn.values())))
+        rows += [(literal(name), bound, percent(met), "undefined: closed loop unstable"
+                  if np.isnan(value) else format_value(value), str(w),
+                  *(f"{v[w]:.4g}" for v in drawn.values()))
+                 for name, bound, met, value, w in r.frequency_rows()]
         blocks += [Heading(2, f"{literal(r.label)}: each constraint"),
                    Table(("Constraint", "Bound", "Met", "Worst value", "Worst sample",
                           *map(literal, drawn)), tuple(rows))]
     blocks.append(Paragraph("A sample on which the plant falls meets no constraint. Every "
-                            "sample's values are in `robust_samples.csv`."))
+                            "sample's values are in `robust_samples.csv`. The frequency "
+                            "constraints (`frequency.*`) are on each sample's linearisation, "
+                            "whether or not its plant falls; a margin is undefined where the "
+                            "closed loop is unstable."))
     return blocks
 
 

@@ -315,22 +315,38 @@ class FrequencyConstraints:
         return tuple((b, side, value) for b in self.bounds
                      for side, value in (("min", b.low), ("max", b.high)) if value is not None)
 
-    def values(self, problem: Problem, values: dict[str, Any]) -> np.ndarray:
-        """``(K, B)`` each side's quantity (the worst over the plants; NaN: undefined)."""
+    def on_plants(self, problem: Problem, values: dict[str, Any],
+                  plant: SampledPlant | None = None) -> np.ndarray:
+        """``(V, K, B)`` each side's quantity of each candidate on each plant (NaN:
+        undefined) of ``plant`` (default: `Problem.frequency_plant`, all of its plants
+        if ``robust``, else the nominal one)."""
         k = _batch_size(values)
-        plant = problem.frequency_plant
-        v = plant.Ad.shape[0] if self.robust else 1
+        if plant is None:
+            plant = problem.frequency_plant
+            v = plant.Ad.shape[0] if self.robust else 1
+        else:
+            v = plant.Ad.shape[0]
         tiled = {n: np.tile(np.broadcast_to(np.asarray(x, dtype=float), (k,)), v)
                  for n, x in values.items()}
         quantities = loop_quantities(LoopResponses.of(problem, tiled, plant,
                                                       np.repeat(np.arange(v), k)))
         names = [loop.name for loop in problem.controller.loops]
-        out = np.empty((k, len(self.sides())))
-        for i, (bound, side, _) in enumerate(self.sides()):
-            per_plant = quantities[bound.quantity][:, names.index(bound.loop)].reshape(v, k)
-            worst = per_plant.min(axis=0) if side == "min" else per_plant.max(axis=0)
-            out[:, i] = np.where(np.isnan(per_plant).any(axis=0), np.nan, worst)
+        return np.stack([quantities[bound.quantity][:, names.index(bound.loop)].reshape(v, k)
+                         for bound, _, _ in self.sides()], axis=-1)
+
+    def worst(self, per_plant: np.ndarray) -> np.ndarray:
+        """``(..., B)`` each side's worst value over the plants of ``per_plant`` ``(V, ...,
+        B)``: the least for a ``min``, the most for a ``max``, NaN if undefined on any."""
+        out = np.empty(per_plant.shape[1:])
+        for i, (_, side, _) in enumerate(self.sides()):
+            column = per_plant[..., i]
+            worst = column.min(axis=0) if side == "min" else column.max(axis=0)
+            out[..., i] = np.where(np.isnan(column).any(axis=0), np.nan, worst)
         return out
+
+    def values(self, problem: Problem, values: dict[str, Any]) -> np.ndarray:
+        """``(K, B)`` each side's quantity (the worst over the plants; NaN: undefined)."""
+        return self.worst(self.on_plants(problem, values))
 
     def violation(self, values: np.ndarray, margin: float) -> np.ndarray:
         """``(K,)`` summed relative violation of ``values`` ``(K, B)`` against the bounds
