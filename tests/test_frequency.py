@@ -308,3 +308,50 @@ def test_robust_takes_the_worst_over_the_variants():
     assert np.ptp(per_plant[:, 0, 0]) > 0.1     # the mass moves the margin
     worst = term.values(problem, values)[0]
     np.testing.assert_allclose(worst, [per_plant[:, 0, 0].min(), per_plant[:, 0, 1].max()])
+
+
+# --- the gradient optimisers' smooth form ---------------------------------------------------
+
+@pytest.mark.parametrize("name", ["linear", "robot"])
+def test_the_nlp_holds_the_disks_that_imply_the_bounds(name):
+    """The NLP's constraints on its grid equal the NumPy responses there: ``1/Ms^2 -
+    |1 + L|^2``, ``|L|^2 - Mt^2 |1 + L|^2`` and the disk of the gain and phase margins,
+    ``alpha^2 |1 - L|^2 / 4 - |1 + L|^2`` with ``alpha = 2 (G - 1) / (G + 1)`` and ``2
+    tan(phi / 2)``; on the robot ``L`` is the tilt loop's with the position loop closed."""
+    import casadi as ca
+
+    from tuner.optimisers.gradient import FREQUENCY_POINTS, frequency_constraints
+
+    config, loop_name, index = (LINEAR, "pid", 0) if name == "linear" else (ROBOT, "tilt", 1)
+    section = (f"frequency:\n  {loop_name}: {{gain_margin: {{min: 6}}, phase_margin: {{min: 45}}, "
+               "sensitivity_peak: {max: 1.6}, complementary_peak: {max: 1.3}}\n")
+    problem = build(_with_frequency(section, config))
+    _, values = _case(name)
+    found = frequency_constraints(problem, values)
+    g = np.array([float(ca.evalf(expr)) for expr, _ in found])
+    labels = [label for _, label in found]
+    grid = frequency_grid(problem.controller.dt, FREQUENCY_POINTS)
+    responses = frequency.LoopResponses.of(problem, values, problem.frequency_plant,
+                                           np.zeros(1, dtype=int))
+    loop = responses.responses(grid[None, :], grid)["L"][0, :, index]
+    near, far = np.abs(1 + loop) ** 2, np.abs(1 - loop) ** 2
+    margin = problem.margin
+    gain = 10 ** (6 * (1 + margin) / 20)
+    expected = {
+        "gain_margin.min": (2 * (gain - 1) / (gain + 1)) ** 2 * far / 4 - near,
+        "phase_margin.min": (2 * np.tan(np.radians(45 * (1 + margin)) / 2)) ** 2 * far / 4
+        - near,
+        "sensitivity_peak.max": 1 / (1.6 * (1 - margin)) ** 2 - near,
+        "complementary_peak.max": np.abs(loop) ** 2 - (1.3 * (1 - margin)) ** 2 * near}
+    for quantity, want in expected.items():
+        got = [g[i] for i, label in enumerate(labels)
+               if label.startswith(f"frequency.{loop_name}.{quantity}@")]
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
+def test_the_nlp_refuses_a_bound_without_a_smooth_form():
+    from tuner.optimisers.gradient import check_smooth
+
+    problem = build(_with_frequency("frequency:\n  pid: {crossover: {min: 1}}\n"))
+    with pytest.raises(SpecError, match=r"^frequency\.pid\.crossover\.min: has no smooth"):
+        check_smooth(problem)

@@ -262,7 +262,6 @@ class LoopResponses:
         g = 1.0 / (tf + dt)
         a = tf * g
         n_rows, size = kp.shape
-        n = ad.shape[1]
         ac = np.zeros((n_rows, 2 * size, 2 * size))
         cc = np.zeros((n_rows, size, 2 * size))
         bc = np.zeros((2 * size, size))

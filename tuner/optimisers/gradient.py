@@ -46,16 +46,25 @@ from tuner.objectives.specs import Channel
 from tuner.objectives.smooth import (Smoothing, input_constraint, input_value, response_constraint,
                                      response_value)
 from tuner.simulation.compiled import CompileError, build, warn_fallback
+from tuner.analysis.linear import frequency_grid
 from tuner.controllers.fuzzy.loop import FuzzyLoop
+from tuner.controllers.loops import mixing_name
 from tuner.errors import SpecError
 from tuner.maths.ops import casadi_ops
 from tuner.optimisers.base import (BestTracker, Callback, Objective, OptimizeResult, start_point)
-from tuner.problem.problem import Problem
+from tuner.problem.problem import FrequencyConstraints, Problem
 from tuner.simulation.rollout import closed_loop
 from tuner.spec.safe_yaml import child_path
 
 __all__ = ["SmoothProblem", "smoothing", "check_smooth", "smooth_problem", "Polisher", "minimize", "FORWARD_SWEEP",
            "REVERSE_SWEEP"]
+
+#: Frequencies of the grid on which the smooth frequency constraints hold.
+FREQUENCY_POINTS = 200
+#: The frequency quantities the NLP takes a bound on, and on which side: the disk around
+#: -1 that implies each (`frequency_constraints`).
+SMOOTH_FREQUENCY = {("gain_margin", "min"), ("phase_margin", "min"), ("disk_margin", "min"),
+                    ("sensitivity_peak", "max"), ("complementary_peak", "max")}
 
 #: Simulations a forward / a reverse derivative sweep through the rollout is charged
 #: (its wall time over one objective evaluation's: 1.7 and 5 on the robot's PID loops).
@@ -126,6 +135,13 @@ def check_smooth(problem: Problem) -> None:
             raise SpecError(f"objective.cost[{index}].metric",
                             f"{term.metric} has no smooth form for a gradient optimiser; "
                             f"use one of {', '.join(with_smooth_value())}")
+    for term in problem.objective.screens:
+        if isinstance(term, FrequencyConstraints):
+            for bound, side, _ in term.sides():
+                if (bound.quantity, side) not in SMOOTH_FREQUENCY:
+                    raise SpecError(f"frequency.{bound.loop}.{bound.quantity}.{side}",
+                                    "has no smooth form for a gradient optimiser (it takes "
+                                    "the margins' min and the peaks' max)")
     scenarios = {sc.name: index for index, sc in enumerate(problem.scenarios)}
     for c in problem.constraints:
         if METRICS[c.metric].smooth is None and METRICS[c.metric].smooth_constraint is None:
@@ -180,7 +196,105 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
                                         smoothing=smoothing)
             constraints.append(g)
             labels.append(f"{c.scenario}.{c.signal}.{c.metric}")
+    for g, label in frequency_constraints(problem, values):
+        constraints.append(g)
+        labels.append(label)
     return SmoothProblem(z, free, ca.MX(cost), ca.vertcat(*constraints), tuple(labels))
+
+
+#: A complex number as its real and imaginary parts (numbers or CasADi expressions).
+Complex = tuple[Any, Any]
+
+
+def _mul(a: Complex, b: Complex) -> Complex:
+    return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
+
+
+def _div(a: Complex, b: Complex) -> Complex:
+    size = b[0] ** 2 + b[1] ** 2
+    return (a[0] * b[0] + a[1] * b[1]) / size, (a[1] * b[0] - a[0] * b[1]) / size
+
+
+def _controller(loop: Any, values: dict[str, Any], z: complex) -> Complex:
+    """Loop's ``C(z)`` (``PIDLoop.parallel``, ``PIDLoop.gain_factors``) at a point of the
+    unit circle, with its gains as expressions."""
+    kp, ki, kd, tf = loop.parallel(values)
+    dt = loop.dt
+    integral = dt / (z - 1)                                       # numeric
+    derivative = _div(((z - 1).real, (z - 1).imag),                # tf may be a symbol
+                      ((tf + dt) * z.real - tf, (tf + dt) * z.imag))
+    return (kp + ki * integral.real + kd * derivative[0],
+            ki * integral.imag + kd * derivative[1])
+
+
+def frequency_constraints(problem: Problem, values: dict[str, Any]) -> list[tuple[Any, str]]:
+    """The spec's frequency bounds as smooth constraints ``g <= 0`` on a grid of
+    ``FREQUENCY_POINTS`` frequencies (``frequency_grid``), on the nominal plant.
+
+    Each loop's margins and peaks bound how close ``L_j`` (broken at its output, the
+    others closed, `tuner.analysis.frequency`) comes to -1, so they are one disk per loop:
+    ``alpha^2 |1 - L|^2 <= 4 |1 + L|^2`` (a balanced disk margin ``alpha``, which implies
+    a gain margin of ``(2 + alpha) / (2 - alpha)`` either way and a phase margin of ``2
+    atan(alpha / 2)``: ``alpha = 2 (G - 1) / (G + 1)`` for a gain margin G and ``2 tan(phi
+    / 2)`` for a phase margin phi), ``|1 + L|^2 >= 1 / Ms^2`` and ``|L|^2 <= Mt^2 |1 + L|^2``,
+    each with the search's margin applied to its bound. The plant's response on the grid
+    is numeric; the controllers' is an expression of the gains. Between the grid's points,
+    and for the closed loop's stability, the exact loss decides.
+    """
+    terms = [t for t in problem.objective.screens if isinstance(t, FrequencyConstraints)]
+    if not terms:
+        return []
+    grid = frequency_grid(problem.controller.dt, FREQUENCY_POINTS)
+    plant = problem.frequency_plant.response(grid[None, :], np.zeros(1, dtype=int))[0]
+    controller = problem.controller
+    loops = controller.loops
+    names = [loop.name for loop in loops]
+    size = len(loops)
+    mixing = ca.MX.zeros(len(controller.inputs), size)
+    for a, loop_name in controller.mixing:
+        mixing[controller.inputs.index(a), names.index(loop_name)] = values[
+            mixing_name(a, loop_name)]
+    disks: dict[str, list[tuple[str, Any]]] = {}
+    margin = problem.margin
+    for bound, side, limit in terms[0].sides():
+        tight = limit + margin * abs(limit) if side == "min" else limit - margin * abs(limit)
+        disks.setdefault(bound.loop, []).append((f"{bound.quantity}.{side}", {
+            "gain_margin": lambda g: 2 * (10 ** (g / 20) - 1) / (10 ** (g / 20) + 1),
+            "phase_margin": lambda p: 2 * np.tan(np.radians(min(p, 179.0)) / 2),
+            "disk_margin": lambda a: a, "sensitivity_peak": lambda m: m,
+            "complementary_peak": lambda m: m}[bound.quantity](tight)))
+    out = []
+    for w, response in zip(grid, plant):
+        z = complex(np.exp(1j * w * problem.controller.dt))
+        p_re, p_im = ca.DM(response.real) @ mixing, ca.DM(response.imag) @ mixing
+        c = [_controller(loop, values, z) for loop in loops]
+        for j, name in enumerate(names):
+            if name not in disks:
+                continue
+            if size == 1:
+                g = (p_re[0, 0], p_im[0, 0])
+            else:   # G_j = [(I + P Ct_j)^-1 P]_jj, in the real form of the complex solve
+                c_re = ca.diag(ca.vertcat(*[0 if i == j else c[i][0] for i in range(size)]))
+                c_im = ca.diag(ca.vertcat(*[0 if i == j else c[i][1] for i in range(size)]))
+                x_re = ca.MX.eye(size) + p_re @ c_re - p_im @ c_im
+                x_im = p_re @ c_im + p_im @ c_re
+                solved = ca.solve(ca.vertcat(ca.horzcat(x_re, -x_im), ca.horzcat(x_im, x_re)),
+                                  ca.vertcat(p_re[:, j], p_im[:, j]))
+                g = (solved[j], solved[size + j])
+            loop_transfer = _mul(c[j], g)
+            near = (1 + loop_transfer[0]) ** 2 + loop_transfer[1] ** 2     # |1 + L|^2
+            far = (1 - loop_transfer[0]) ** 2 + loop_transfer[1] ** 2      # |1 - L|^2
+            size_l = loop_transfer[0] ** 2 + loop_transfer[1] ** 2         # |L|^2
+            for label, value in disks[name]:
+                quantity = label.split(".")[0]
+                if quantity == "sensitivity_peak":
+                    expr = 1 / value ** 2 - near
+                elif quantity == "complementary_peak":
+                    expr = size_l - value ** 2 * near
+                else:
+                    expr = (value ** 2 * far - 4 * near) / 4
+                out.append((expr, f"frequency.{name}.{label}@{w:.4g}"))
+    return out
 
 
 def _signal(problem: Problem, ch: Channel, index: int,
