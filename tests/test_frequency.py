@@ -317,7 +317,8 @@ def test_the_nlp_holds_the_disks_that_imply_the_bounds(name):
     """The NLP's constraints on its grid equal the NumPy responses there: ``1/Ms^2 -
     |1 + L|^2``, ``|L|^2 - Mt^2 |1 + L|^2`` and the disk of the gain and phase margins,
     ``alpha^2 |1 - L|^2 / 4 - |1 + L|^2`` with ``alpha = 2 (G - 1) / (G + 1)`` and ``2
-    tan(phi / 2)``; on the robot ``L`` is the tilt loop's with the position loop closed."""
+    tan(phi / 2)``, each over ``1 + |L|^2``; on the robot ``L`` is the tilt loop's with
+    the position loop closed."""
     import casadi as ca
 
     from tuner.optimisers.gradient import FREQUENCY_POINTS, frequency_constraints
@@ -346,7 +347,8 @@ def test_the_nlp_holds_the_disks_that_imply_the_bounds(name):
     for quantity, want in expected.items():
         got = [g[i] for i, label in enumerate(labels)
                if label.startswith(f"frequency.{loop_name}.{quantity}@")]
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got, want / (1 + np.abs(loop) ** 2), rtol=1e-9,
+                                   atol=1e-12)
 
 
 def test_the_nlp_refuses_a_bound_without_a_smooth_form():
@@ -355,3 +357,72 @@ def test_the_nlp_refuses_a_bound_without_a_smooth_form():
     problem = build(_with_frequency("frequency:\n  pid: {crossover: {min: 1}}\n"))
     with pytest.raises(SpecError, match=r"^frequency\.pid\.crossover\.min: has no smooth"):
         check_smooth(problem)
+
+
+# --- the shipped config -------------------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("optimiser", ["cmaes", "hybrid"])
+def test_the_margins_config_tunes_and_meets_every_bound(optimiser, tmp_path):
+    """CMA-ES (the spec's, 1000 simulations) and the hybrid meet every constraint of
+    configs/linear_third_order_margins.yaml; python-control confirms the margins."""
+    import dataclasses
+
+    import tuner
+    from tuner.analysis.linear import loop_margins
+
+    spec = tuner.load_spec(MARGINS)
+    if optimiser != "cmaes":
+        spec = dataclasses.replace(spec, optimiser=dataclasses.replace(spec.optimiser,
+                                                                       name=optimiser,
+                                                                       options={}))
+    result = tuner.tune(spec, out=tmp_path / "run", check=False, baselines=False,
+                        report=False, quiet=True)
+    assert result.evaluation.feasible
+    assert sum(c.scenario == "frequency" for c in result.evaluation.constraints) == 3
+    problem = build(spec)
+    values = {**problem.values, **result.gains}
+    (found,) = loop_margins(problem, values, linearise(problem, operating_state(problem)))
+    assert found.phase_margin >= 45 and 20 * np.log10(found.gain_margin) >= 6
+    lin = linearise(problem, operating_state(problem))
+    ((c, g),) = loop_transfers(problem, values, lin)
+    s = control.feedback(control.ss([], [], [], 1.0, problem.controller.dt), control.ss(c) * g,
+                         sign=-1)
+    assert _dense_peak(s, problem.controller.dt) <= 1.6
+
+
+def test_tuner_robust_reports_the_worst_values_over_the_samples(tmp_path):
+    import dataclasses
+
+    from tuner.commands.robust import controllers_of, run_robust
+
+    config = ROOT / "configs" / "balancing_robot_pid_robust.yaml"
+    spec_file = tmp_path / "robust.yaml"
+    spec_file.write_text(config.read_text().replace(
+        "objective:\n", "frequency:\n  tilt: {phase_margin: {min: 14}, "
+        "sensitivity_peak: {max: 4.2}}\nobjective:\n", 1).replace(
+        "gains/", str(ROOT / "configs" / "gains") + "/"))
+    spec, problem, controllers, _ = controllers_of(spec_file, CASES["robot"][1])
+    results, out = run_robust(spec, problem, controllers[-1:], 6, tmp_path / "out")
+    (result,) = results
+    rows = result.frequency_rows()
+    assert [row[:2] for row in rows] == [("frequency.tilt.phase_margin.min", "≥ 14"),
+                                        ("frequency.tilt.sensitivity_peak.max", "≤ 4.2")]
+    from tuner.model.uncertainty import EVALUATION
+
+    drawn = spec.uncertainty.sample(6, spec.seed, EVALUATION)
+    values = controllers[-1][1]
+    each = []
+    for mass in drawn["Mp"]:
+        alone = frequency.plants_of(problem, [dataclasses.replace(problem.plant, Mp=mass)])
+        q = frequency.loop_quantities(frequency.LoopResponses.of(
+            problem, values, alone, np.zeros(1, dtype=int)))
+        each.append((q["phase_margin"][0, 1], q["sensitivity_peak"][0, 1]))
+    each = np.array(each)
+    assert rows[0][3] == pytest.approx(each[:, 0].min(), rel=1e-12)
+    assert rows[1][3] == pytest.approx(each[:, 1].max(), rel=1e-12)
+    assert rows[0][2] == pytest.approx(np.mean(each[:, 0] >= 14))
+    assert rows[1][2] == pytest.approx(np.mean(each[:, 1] <= 4.2))
+    met = np.all([each[:, 0] >= 14, each[:, 1] <= 4.2], axis=0)
+    np.testing.assert_array_equal(result.feasible, result.assessment.feasible & met)
+    assert "frequency.tilt.phase_margin.min" in (out / "robust.md").read_text()

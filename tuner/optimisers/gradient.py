@@ -237,7 +237,7 @@ def frequency_constraints(problem: Problem, values: dict[str, Any]) -> list[tupl
     a gain margin of ``(2 + alpha) / (2 - alpha)`` either way and a phase margin of ``2
     atan(alpha / 2)``: ``alpha = 2 (G - 1) / (G + 1)`` for a gain margin G and ``2 tan(phi
     / 2)`` for a phase margin phi), ``|1 + L|^2 >= 1 / Ms^2`` and ``|L|^2 <= Mt^2 |1 + L|^2``,
-    each with the search's margin applied to its bound. The plant's response on the grid
+    each with the search's margin applied to its bound and divided by ``1 + |L|^2``. The plant's response on the grid
     is numeric; the controllers' is an expression of the gains. Between the grid's points,
     and for the closed loop's stability, the exact loss decides.
     """
@@ -292,8 +292,10 @@ def frequency_constraints(problem: Problem, values: dict[str, Any]) -> list[tupl
                 elif quantity == "complementary_peak":
                     expr = size_l - value ** 2 * near
                 else:
-                    expr = (value ** 2 * far - 4 * near) / 4
-                out.append((expr, f"frequency.{name}.{label}@{w:.4g}"))
+                    expr = value ** 2 * far / 4 - near
+                # over 1 + |L|^2: the same sign, and of order 1 where an integrator's
+                # |L| grows without bound
+                out.append((expr / (1 + size_l), f"frequency.{name}.{label}@{w:.4g}"))
     return out
 
 
