@@ -13,6 +13,7 @@ import scipy.optimize
 
 from tuner import spec as spec_module
 from tuner.analysis import frequency
+from tuner.analysis.stability import UNSTABLE_TOLERANCE
 from tuner.errors import SpecError
 from tuner.analysis.linear import (closed_loop_system, frequency_grid, linearise,
                                    loop_transfers, operating_state, pid_transfer,
@@ -88,7 +89,7 @@ def test_agrees_with_python_control(name):
     dt = problem.controller.dt
     ours = _quantities(problem, values)
     closed = closed_loop_system(problem, values, lin)
-    assert np.abs(closed.poles()).max() < 1 + frequency.UNSTABLE_TOLERANCE
+    assert np.abs(closed.poles()).max() < 1 + UNSTABLE_TOLERANCE
     forward = sampled_plant(problem, values, lin)
     reference = control.append(*[control.ss(control.tf(*loop.reference_transfer(values), dt))
                                  for loop in problem.controller.loops])

@@ -34,10 +34,11 @@ The quantities (python-control's definitions, ``stability_margins``, ``bandwidth
   follow a constant reference: a robot's tilt, held at 0 by its position loop).
 
 Crossings are found on a logarithmic grid (``tuner.analysis.linear.frequency_grid``)
-and refined by bisection on the response itself (exact at any ``w``); peaks by golden
+and refined by regula falsi on the response itself (exact at any ``w``); peaks by golden
 section search about the grid's largest value. The margins describe a stable closed
 loop only: a candidate whose sampled closed loop has a pole outside the unit circle
-(spectral radius of the closed-loop matrix above ``1 + UNSTABLE_TOLERANCE``) gets NaN,
+(spectral radius of the closed-loop matrix above ``1 + UNSTABLE_TOLERANCE``, the
+stability screen's) gets NaN,
 "undefined", for every quantity.
 """
 
@@ -50,6 +51,7 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg
 
+from tuner.analysis.stability import UNSTABLE_TOLERANCE
 from tuner.analysis.linear import (Linearisation, frequency_grid, linearise, operating_state,
                                    pid_loops)
 from tuner.controllers.loops import mixing_name
@@ -59,20 +61,19 @@ from tuner.plants.contract import Plant
 from tuner.simulation.loop_model import LoopModel
 
 __all__ = ["QUANTITIES", "SampledPlant", "LoopResponses", "sampled_plant", "plants_of",
-           "loop_quantities", "UNSTABLE_TOLERANCE"]
+           "loop_quantities"]
 
-#: A closed-loop spectral radius above 1 + this is unstable (as the stability screen's).
-UNSTABLE_TOLERANCE = 1e-7
 #: The quantities and their units, in the order of the spec's keys.
 QUANTITIES = {"gain_margin": "dB", "phase_margin": "deg", "disk_margin": "alpha",
               "sensitivity_peak": "abs", "complementary_peak": "abs", "crossover": "rad/s",
               "bandwidth": "rad/s"}
 #: The bandwidth's drop below the zero-frequency gain, dB.
 BANDWIDTH_DROP = -3.0
-#: Regula falsi steps on a crossing's grid cell, and golden-section steps (each shrinking
-#: the bracket by 0.618) on a peak's two cells: both to about 1e-12 in log w.
-ROOT_STEPS = 16
-GOLDEN = 30
+#: Regula falsi steps on a crossing's grid cell (to about 1e-12 in log w), and
+#: golden-section steps (each shrinking the bracket by 0.618) on a peak's two cells (to
+#: about 1e-6 in log w, where a smooth peak's value is off by about 1e-12).
+ROOT_STEPS = 10
+GOLDEN = 20
 #: Frequency (rad/s) times dt at which the zero-frequency gain is taken (z = 1 itself is a
 #: pole of an integrating loop; the closed loop is smooth there).
 DC = 1e-7

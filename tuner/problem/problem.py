@@ -26,7 +26,7 @@ from tuner.model.space import Space
 from tuner.model.sections import CostTerm, FrequencyBound, ScenarioSpec, StabilitySpec
 
 __all__ = ["Problem", "Objective", "NominalLoss", "RobustLoss", "StabilityScreen",
-           "FrequencyConstraints"]
+           "FrequencyConstraints", "penalised"]
 
 @dataclass(frozen=True)
 class Problem:
