@@ -42,6 +42,8 @@ def base_specs() -> dict[str, dict[str, Any]]:
     pid["sensors"] = {"theta": {"noise": 0.002, "bandwidth": 20, "quantum": 0.0005,
                                 "delay": 0.01}, "x": {"quantum": 0.0005}}
     pid["actuators"] = {"VL": {"rate_limit": 600}}
+    pid["frequency"] = {"position": {"phase_margin": {"min": 30},
+                                     "crossover": {"min": 0.1, "max": 10}}}
     step["params"] = {"Mp": 1.3}
     pid["objective"]["cost"].append({"metric": "effort", "signal": "VR", "weight": 0.001,
                                      "scenario": "step"})

@@ -427,3 +427,9 @@ def test_tuner_robust_reports_the_worst_values_over_the_samples(tmp_path):
     met = np.all([each[:, 0] >= 14, each[:, 1] <= 4.2], axis=0)
     np.testing.assert_array_equal(result.feasible, result.assessment.feasible & met)
     assert "frequency.tilt.phase_margin.min" in (out / "robust.md").read_text()
+
+
+def test_the_spec_keys_are_the_computed_quantities():
+    from tuner.spec import schema
+
+    assert list(schema.FrequencyLoopModel.model_fields) == list(frequency.QUANTITIES)

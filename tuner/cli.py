@@ -376,7 +376,10 @@ def _print_evaluation(evaluation, verbose: bool) -> None:
         room = (f"{100 * spare:.0f} % to spare" if spare >= 0 else
                 f"over by {100 * -spare:.0f} %" if np.isfinite(spare) else
                 f"fell at {evaluation.failed_at[scenario]:.3g} s"
-                if evaluation.failed_at.get(scenario) is not None else "not reached")
+                if evaluation.failed_at.get(scenario) is not None else
+                "not reached" if scenario != "frequency" else "undefined: closed loop unstable"
+                if tightest.metric.split(".")[0] not in ("crossover", "bandwidth")
+                else "undefined")
         print(f"  {scenario}: {met}/{len(constraints)} met; tightest {tightest.signal}."
               f"{tightest.metric} = {api.format_value(tightest.value)} (bound "
               f"{tightest.bound:g}, {room})")

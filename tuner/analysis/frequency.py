@@ -60,7 +60,7 @@ from tuner.controllers.pid import PIDLoop
 from tuner.plants.contract import Plant
 from tuner.simulation.loop_model import LoopModel
 
-__all__ = ["QUANTITIES", "SampledPlant", "LoopResponses", "sampled_plant", "plants_of",
+__all__ = ["QUANTITIES", "SampledPlant", "LoopResponses", "zoh_plants", "plants_of",
            "loop_quantities"]
 
 #: The quantities and their units, in the order of the spec's keys.
@@ -111,7 +111,7 @@ class SampledPlant:
         return self.C[plants][:, None] @ solved + self.D[plants][:, None]
 
 
-def sampled_plant(linearisations: list[Linearisation], dt: float) -> SampledPlant:
+def zoh_plants(linearisations: list[Linearisation], dt: float) -> SampledPlant:
     """The plants ``linearisations`` (one per variant) sampled with a zero-order hold."""
     ads, bds = [], []
     for lin in linearisations:
@@ -144,7 +144,7 @@ def plants_of(problem: LoopModel, plants: list[Plant] | None = None) -> SampledP
             lin = linearisations[0]
             linearisations.append(dataclasses.replace(
                 lin, A=np.full_like(lin.A, np.nan), B=np.full_like(lin.B, np.nan)))
-    return sampled_plant(linearisations, problem.controller.dt)
+    return zoh_plants(linearisations, problem.controller.dt)
 
 
 def _polyval(coefficients: Any, z: np.ndarray) -> np.ndarray:
@@ -290,7 +290,7 @@ class LoopResponses:
         return radius
 
 
-def _bisect(function: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
+def _root(function: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
             high: np.ndarray) -> np.ndarray:
     """Roots of ``function`` (vectorised, ``(N,)``) bracketed in ``[low, high]``: regula
     falsi in log w with the Illinois rule (the end that stays has its value halved), which
@@ -431,7 +431,7 @@ def loop_quantities(responses: LoopResponses, points: int = 1000) -> dict[str, n
     rows, cells, loops, kinds, levels = (np.concatenate(parts) for parts in zip(*found))
     crossings = _Points(rows, loops, kinds, levels)
     roots = list(_ROOTS.values())
-    w = _bisect(lambda w: crossings.evaluate(sub, w, roots, levels), grid[cells],
+    w = _root(lambda w: crossings.evaluate(sub, w, roots, levels), grid[cells],
                 grid[cells + 1])
     value = crossings.at(sub, w)["L"]
     phase = (kinds == 0) & (value.real <= 0)
