@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 
 from tuner.controllers.pid import PIDLoop
+from tuner.analysis.frequency import QUANTITIES, LoopResponses, loop_quantities, zoh_plants
 from tuner.analysis.linear import check_stability, closed_loop_poles, linearise, loop_margins
 from tuner.problem.problem import Problem
 from tuner.records.folder import plain, write_text
@@ -56,6 +57,10 @@ def analyse(problem: Problem, x: np.ndarray, values: dict[str, float] | None,
                    "state": name} for z, s, name in zip(poles.z, poles.s, poles.states)]}
     out["margins"] = {m.loop: {k: v for k, v in vars(m).items() if k != "loop"}
                       for m in loop_margins(problem, values, lin)}
+    found = loop_quantities(LoopResponses.of(problem, values, zoh_plants(
+        [lin], problem.controller.dt), np.zeros(1, dtype=int)))
+    out["frequency"] = {loop.name: {q: float(found[q][0, j]) for q in QUANTITIES}
+                        for j, loop in enumerate(problem.controller.loops)}
     out["stability"] = check_stability(problem, values, x=lin.x).lines()
     evaluation = evaluate_outcome(problem, values, "analysed").evaluation()
     out["feasible"] = evaluation.feasible
@@ -121,6 +126,11 @@ def format_text(data: dict[str, Any]) -> str:
             f"{m['disk_phase_margin']:.4g} deg)"
             + (f"; open loop has {m['open_loop_unstable']} unstable poles"
                if m["open_loop_unstable"] else ""))
+    units = {"dB": " dB", "deg": " deg", "rad/s": " rad/s"}
+    for name, found in data["frequency"].items():
+        lines.append(f"loop {name}, as the spec's frequency: section reads it: " + ", ".join(
+            f"{q} {_format_metric(v)}{units.get(QUANTITIES[q], '') if v == v else ''}"
+            for q, v in found.items()))
     lines.append("stability on the linearisation:")
     lines += [f"  {line}" for line in data["stability"]]
     lines.append("time-domain metrics (" + ("meets" if data["feasible"] else "does NOT meet")
