@@ -433,3 +433,18 @@ def test_the_spec_keys_are_the_computed_quantities():
     from tuner.spec import schema
 
     assert list(schema.FrequencyLoopModel.model_fields) == list(frequency.QUANTITIES)
+
+
+def test_the_report_lists_each_side_with_its_value(tmp_path):
+    import tuner
+
+    result = tuner.tune(MARGINS, budget=24, seed=1, out=tmp_path / "run", check=False,
+                        baselines=False, quiet=True)
+    text = (tmp_path / "run" / "report.md").read_text()
+    rows = {c.metric: c for c in result.evaluation.constraints if c.scenario == "frequency"}
+    for metric, sign in (("gain_margin.min", "≥ 6"), ("phase_margin.min", "≥ 45"),
+                         ("sensitivity_peak.max", "≤ 1.6")):
+        line = next(l for l in text.splitlines() if f"frequency.pid.{metric} " in l)
+        assert sign in line
+        value = rows[metric].value
+        assert ("undefined" in line) if np.isnan(value) else (f"{value:.4g}" in line)

@@ -19,6 +19,7 @@ from tuner.report import plots
 from tuner.report.document import (Block, Bullets, Details, Figure, Heading, Paragraph, Table, flat,
                                    literal, markdown)
 from tuner.errors import SpecError
+from tuner.model.evaluation import ConstraintResult
 from tuner.records.filenames import file_stems
 from tuner.report.html import html_page
 from tuner.records.folder import write_bytes, write_text
@@ -344,6 +345,7 @@ def _constraints_table(comparison: Comparison) -> list[Block]:
                     for c in comparison.controllers))
                  for sc in comparison.scenarios for ch in sc.signals
                  for metric, bound in ch.bounds.items())
+    rows += _frequency_rows(comparison)
     if not rows:
         return []
     return [Heading(2, "Constraints"),
@@ -351,6 +353,34 @@ def _constraints_table(comparison: Comparison) -> list[Block]:
                       "minus value, in the metric's unit; negative: violated)."),
             Table(("Constraint", "Bound", *(literal(c.label) for c in comparison.controllers)),
                   rows)]
+
+
+def _frequency_rows(comparison: Comparison) -> tuple[tuple[str, ...], ...]:
+    """The ``frequency:`` constraints' rows (scenario ``frequency`` in the records: the loop
+    as the signal, ``<quantity>.min`` or ``.max`` as the metric), from each controller's
+    recorded constraints; ``undefined`` where its closed loop is unstable."""
+    found: dict[tuple[str, str], dict[str, ConstraintResult]] = {}
+    for c in comparison.controllers:
+        for k in c.summary.evaluation.constraints:
+            if k.scenario == "frequency":
+                found.setdefault((k.signal, k.metric), {})[c.label] = k
+    rows = []
+    for (loop, metric), by_label in found.items():
+        bound = next(iter(by_label.values())).bound
+        side = "≥" if metric.endswith(".min") else "≤"
+        cells = []
+        for c in comparison.controllers:
+            k = by_label.get(c.label)
+            if k is None:
+                cells.append("")
+            elif math.isnan(k.value):
+                cells.append("undefined ✗")
+            else:
+                text = format_value(k.value) + (" ✓" if k.passed else " ✗")
+                cells.append(text + (f" ({k.margin + 0.0:+.3g})" if math.isfinite(k.margin)
+                                     else ""))
+        rows.append((literal(f"frequency.{loop}.{metric}"), f"{side} {bound:g}", *cells))
+    return tuple(rows)
 
 
 def _robust_blocks(comparison: Comparison) -> list[Block]:
