@@ -81,18 +81,25 @@ def test_recorded_margins_are_python_controls(runs) -> None:
     (want,) = loop_margins(problem, values, lin)
     (got,) = read_run(runs["linear"]).summary.controllers[0].frequency.loops
     assert got.loop == want.loop == "pid" and got.signal == "y"
-    assert got.gain_margin_db == pytest.approx(20 * math.log10(want.gain_margin), rel=1e-12)
+    # the distance in dB to the phase crossover, either way (the frequency bounds' margin)
+    assert got.gain_margin_db == pytest.approx(abs(20 * math.log10(want.gain_margin)),
+                                               rel=1e-9)
     for mine, theirs in ((got.phase_margin_deg, want.phase_margin),
                          (got.gain_crossover, want.gain_crossover),
-                         (got.phase_crossover, want.phase_crossover),
-                         (got.disk_margin, want.disk_margin)):
-        assert mine == pytest.approx(theirs, rel=1e-12)
+                         (got.phase_crossover, want.phase_crossover)):
+        assert mine == pytest.approx(theirs, rel=1e-9)
+    # python-control takes the disk margin's peak on its grid, tuner refines it off the grid
+    # (tests/test_frequency.py checks it against a dense evaluation to 1e-6)
+    assert got.disk_margin == pytest.approx(want.disk_margin, rel=1e-4)
+    assert got.disk_margin <= want.disk_margin
+    assert got.open_loop_unstable == want.open_loop_unstable
     # the recorded L is python-control's own evaluation of C G; S and T follow from it
     ((c, g),) = loop_transfers(problem, values, lin)
     (record,) = compare_runs([runs["linear"]]).controllers[0].frequency.values()
     z = np.exp(1j * record["w"] * problem.controller.dt)
     expected = np.asarray((control.ss(c) * g)(z)).reshape(-1)
-    np.testing.assert_allclose(record["L_re"] + 1j * record["L_im"], expected, rtol=1e-9)
+    # (at 1e-4 rad/s |L| is 2.5e4 and its real part a cancellation: 1e-8 of |L|)
+    np.testing.assert_allclose(record["L_re"] + 1j * record["L_im"], expected, rtol=1e-8)
     np.testing.assert_allclose(record["S_mag"], np.abs(1 / (1 + expected)), rtol=1e-9)
     np.testing.assert_allclose(record["T_mag"], np.abs(expected / (1 + expected)), rtol=1e-9)
     # at its gain crossover |L| = 1, and its phase is -180 + the phase margin
@@ -106,14 +113,15 @@ def test_a_p_loop_on_a_first_order_lag_has_its_analytic_margins(runs) -> None:
     crossing = math.acos((1 + a ** 2 - GAIN ** 2 * (1 - a) ** 2) / (2 * a))  # |L| = 1
     phase_margin = 180 - math.degrees(np.angle(np.exp(1j * crossing) - a))
     p = a - GAIN * (1 - a)   # the closed loop's pole
-    bandwidth = math.acos((1 + p ** 2 - 2 * (1 - p) ** 2) / (2 * p)) / DT  # |R| down 3 dB
+    # |R| down 3 dB (python-control's bandwidth: a factor 10^(-3/20)) from its DC gain
+    bandwidth = math.acos((1 + p ** 2 - 10 ** 0.3 * (1 - p) ** 2) / (2 * p)) / DT
     omega = np.logspace(-4, np.log10(0.999 * np.pi / DT), 5000)
     z = np.exp(1j * omega * DT)
     peak_s = np.max(np.abs((z - a) / (z - p)))
     (m,) = summary(runs["stable"])["controllers"][0]["frequency"]["loops"]
     assert m["gain_crossover"] == pytest.approx(crossing / DT, rel=1e-6)
     assert m["phase_margin_deg"] == pytest.approx(phase_margin, rel=1e-6)
-    assert m["bandwidth"] == pytest.approx(bandwidth, rel=1e-4)
+    assert m["bandwidth"] == pytest.approx(bandwidth, rel=1e-6)
     assert m["peak_sensitivity"] == pytest.approx(peak_s, rel=1e-9)
     assert m["peak_complementary"] == pytest.approx(GAIN / (1 + GAIN), rel=1e-6)
     # the phase of a sampled lag under P reaches -180 only at the Nyquist frequency

@@ -250,7 +250,30 @@ class LoopResponses:
 
     # --- stability -------------------------------------------------------------------------
     def radii(self) -> np.ndarray:
-        """``(N,)`` spectral radius of each candidate's sampled closed loop.
+        """``(N,)`` spectral radius of each candidate's sampled closed loop (``inf`` where
+        it is not finite)."""
+        closed = self._closed(self.mixing)
+        radius = np.full(closed.shape[0], np.inf)
+        finite = np.all(np.isfinite(closed), axis=(1, 2))
+        if finite.any():
+            radius[finite] = np.abs(np.linalg.eigvals(closed[finite])).max(axis=1)
+        return radius
+
+    def open_loop_unstable(self) -> np.ndarray:
+        """``(N, L)`` poles of each ``L_j`` outside the unit circle (by more than
+        ``UNSTABLE_TOLERANCE``): the eigenvalues of the closed loop with loop j's output
+        cut (its controller's own poles lie on or inside the circle)."""
+        out = np.zeros(self.gains.shape[:2], dtype=int)
+        for j in range(out.shape[1]):
+            cut = self.mixing.copy()
+            cut[:, :, j] = 0.0
+            eig = np.abs(np.linalg.eigvals(self._closed(cut)))
+            out[:, j] = (eig > 1.0 + UNSTABLE_TOLERANCE).sum(axis=1)
+        return out
+
+    def _closed(self, mixing: np.ndarray) -> np.ndarray:
+        """``(N, n + 2L, n + 2L)`` each candidate's sampled closed-loop matrix, the loops'
+        outputs reaching the plant through ``mixing`` ``(N, m, L)``.
 
         Per loop, states ``s`` (the sum of earlier errors) and ``f`` (the derivative's
         filter): ``s+ = s + e``, ``f+ = a f + e``, output ``ki dt s + kd g (a - 1) f + (kp
@@ -273,21 +296,16 @@ class LoopResponses:
             cc[:, j, 2 * j] = ki[:, j] * dt
             cc[:, j, 2 * j + 1] = kd[:, j] * g[:, j] * (a[:, j] - 1.0)
         dc = kp + kd * g
-        dm = dy @ self.mixing
+        dm = dy @ mixing
         # v = Cc xc - Dc (Cy x + D M v)  ->  v = H (Cc xc - Dc Cy x)
         h = np.linalg.inv(np.eye(size) + dc[:, :, None] * dm)
         v_x = -h @ (dc[:, :, None] * cy)
         v_c = h @ cc
-        bm = bd @ self.mixing
+        bm = bd @ mixing
         top = np.concatenate([ad + bm @ v_x, bm @ v_c], axis=2)
         y_x, y_c = cy + dm @ v_x, dm @ v_c
         bottom = np.concatenate([-bc @ y_x, ac - bc @ y_c], axis=2)
-        closed = np.concatenate([top, bottom], axis=1)
-        radius = np.full(n_rows, np.inf)
-        finite = np.all(np.isfinite(closed), axis=(1, 2))
-        if finite.any():
-            radius[finite] = np.abs(np.linalg.eigvals(closed[finite])).max(axis=1)
-        return radius
+        return np.concatenate([top, bottom], axis=1)
 
 
 def _root(function: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
@@ -392,7 +410,8 @@ class _Points:
 
 def loop_quantities(responses: LoopResponses, points: int = 1000) -> dict[str, np.ndarray]:
     """``QUANTITIES`` -> ``(N, L)`` values of every loop (NaN where the closed loop is
-    unstable), in the units of ``QUANTITIES``.
+    unstable), in the units of ``QUANTITIES``; and ``phase_crossover``, the frequency of
+    the gain margin's phase crossover, rad/s (NaN without one).
 
     ``points``: the grid's size (``frequency_grid``); crossings and peaks are refined
     off it (every loop's and every kind's together, in one batch per step), so the values
@@ -400,7 +419,7 @@ def loop_quantities(responses: LoopResponses, points: int = 1000) -> dict[str, n
     """
     grid = frequency_grid(responses.plant.dt, points)
     n, size = responses.gains.shape[:2]
-    out = {name: np.full((n, size), np.nan) for name in QUANTITIES}
+    out = {name: np.full((n, size), np.nan) for name in (*QUANTITIES, "phase_crossover")}
     with np.errstate(all="ignore"):
         stable = responses.radii() <= 1.0 + UNSTABLE_TOLERANCE
     if not stable.any():
@@ -447,6 +466,8 @@ def loop_quantities(responses: LoopResponses, points: int = 1000) -> dict[str, n
                                                       pm[mine & gain], m, np.inf)
         out["crossover"][rows_stable, j] = _select(rows[mine & gain], np.abs(pm[mine & gain]),
                                                    w[mine & gain], m, np.nan)
+        out["phase_crossover"][rows_stable, j] = _select(
+            rows[mine & phase], gm[mine & phase], w[mine & phase], m, np.nan)
     bandwidth = np.full((m, size), np.inf)
     bandwidth[dropped & (first == 0)] = grid[0]
     bandwidth[rows[kinds == 2], loops[kinds == 2]] = w[kinds == 2]

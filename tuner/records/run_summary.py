@@ -145,7 +145,7 @@ FREQUENCY_HEADER = ("loop", "w", "L_re", "L_im", "S_mag", "T_mag", "R_mag")
 @dataclass(frozen=True)
 class LoopMarginRecord:
     """One PID loop's margins, broken at its output with the other loops closed, on the
-    linearisation at ``stability.state`` (``tuner.analysis.linear.loop_frequencies``).
+    linearisation at ``stability.state`` (``tuner.analysis.frequency.loop_quantities``).
 
     nan where a quantity does not exist: a margin and its crossover when ``L`` never
     crosses (the margin is then infinite), the bandwidth when ``|R|`` never falls 3 dB.

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from tuner.analysis.linear import (closed_loop_unstable, linearise, loop_frequencies,
-                                   operating_state)
+from tuner.analysis.frequency import LoopResponses, loop_quantities, plants_of
+from tuner.analysis.linear import frequency_grid
 from tuner.controllers.pid import PIDLoop
 from tuner.plants.contract import output_names, units as signal_units
 from tuner.controllers.fuzzy.loop import VARIABLES, FuzzyLoop
@@ -212,39 +212,44 @@ def write_outcome_traces(outcome: Outcome, folder: Path, tag: str) -> list[Path]
     return paths
 
 
-def write_frequency(outcome: Outcome, folder: Path, tag: str, run_dir: Path) -> FrequencyRecord:
-    """The margins of ``outcome``'s PID loops, with their frequency responses written to
-    ``<folder>/<tag>.csv`` (`FREQUENCY_HEADER`; the path is recorded relative to
-    ``run_dir``).
+def write_frequency(outcome: Outcome, folder: Path, tag: str, run_dir: Path,
+                    points: int = 400) -> FrequencyRecord:
+    """The margins of ``outcome``'s PID loops, with their frequency responses on ``points``
+    frequencies written to ``<folder>/<tag>.csv`` (`FREQUENCY_HEADER`; the path is
+    recorded relative to ``run_dir``).
 
     On the plant linearised at ``stability.state``, each loop broken at its output with
-    the others closed (``tuner.analysis.linear.loop_frequencies``). No margins, and why,
-    when a loop is fuzzy, the plant has no equilibrium there, or the closed loop is
+    the others closed: the quantities the spec's ``frequency:`` bounds read
+    (``tuner.analysis.frequency.loop_quantities``, one account of them). No margins, and
+    why, when a loop is fuzzy, the plant has no equilibrium there, or the closed loop is
     unstable.
     """
     problem, values = outcome.problem, outcome.values
     if not all(isinstance(loop, PIDLoop) for loop in problem.controller.loops):
         return FrequencyRecord(reason="not available: fuzzy loop")
     try:
-        lin = linearise(problem, operating_state(problem))
+        responses = LoopResponses.of(problem, values, plants_of(problem), np.zeros(1, int))
     except SpecError as exc:
         return FrequencyRecord(reason=f"not available: {exc.message}")
-    if closed_loop_unstable(problem, values, lin):
+    quantities = {name: q[0] for name, q in loop_quantities(responses).items()}
+    if np.isnan(quantities["disk_margin"]).all():
         return FrequencyRecord(reason="undefined (closed loop unstable)")
-    found = loop_frequencies(problem, values, lin)
-    rows = [[f.margins.loop, float(w), float(v.real), float(v.imag), float(abs(s)),
-             float(abs(t)), float(abs(r))]
-            for f in found
-            for w, v, s, t, r in zip(f.omega, f.loop, f.sensitivity, f.complementary,
-                                     f.reference)]
+    w = frequency_grid(problem.controller.dt, points)
+    on_grid = {name: r[0] for name, r in responses.responses(w[None, :], w).items()}
+    loops = [loop.name for loop in responses.loops]
+    rows = [[loop, float(w[i]), float(on_grid["L"][i, j].real), float(on_grid["L"][i, j].imag),
+             float(abs(on_grid["S"][i, j])), float(abs(on_grid["T"][i, j])),
+             float(abs(on_grid["R"][i, j]))]
+            for j, loop in enumerate(loops) for i in range(w.size)]
     path = folder / f"{tag}.csv"
     write_csv(path, list(FREQUENCY_HEADER), rows)
+    unstable = responses.open_loop_unstable()[0]
     margins = tuple(
-        LoopMarginRecord(f.margins.loop, measured, 20 * np.log10(f.margins.gain_margin),
-                         f.margins.phase_crossover, f.margins.phase_margin,
-                         f.margins.gain_crossover, f.margins.disk_margin, f.peak_sensitivity,
-                         f.peak_complementary, f.bandwidth, f.margins.open_loop_unstable)
-        for f, measured in zip(found, problem.controller.measured))
+        LoopMarginRecord(loop, problem.controller.measured[j], *(
+            float(quantities[name][j]) for name in (
+                "gain_margin", "phase_crossover", "phase_margin", "crossover", "disk_margin",
+                "sensitivity_peak", "complementary_peak", "bandwidth")), int(unstable[j]))
+        for j, loop in enumerate(loops))
     return FrequencyRecord(margins, str(path.relative_to(run_dir)))
 
 
