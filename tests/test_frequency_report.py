@@ -259,3 +259,21 @@ def test_compare_sets_the_baselines_the_papers_and_the_tuned_margins_side_by_sid
         loops = c["frequency"]["loops"]
         assert cell == (format_value(loops[0]["phase_margin_deg"]) if loops
                         else c["frequency"]["reason"])
+
+
+def test_the_specs_peak_bounds_are_drawn_beside_the_curves(tmp_path: Path) -> None:
+    """|S|'s bound as a line at 20 log10(Ms) dB, and the circle of radius 1/Ms around -1."""
+    from tuner.report import plots
+
+    result = tuner.evaluate(ROOT / "configs" / "linear_third_order_margins.yaml",
+                            {"pid.kp": 1.0, "pid.ki": 0.4, "pid.kd": 1.0}, out=tmp_path / "r")
+    comparison = compare_runs([result.run_dir])
+    assert plots._frequency_bound(comparison, "pid", "sensitivity_peak.max") == 1.6
+    assert plots._frequency_bound(comparison, "pid", "complementary_peak.max") is None
+    bode = plots.bode(comparison, "pid")
+    peaks = bode.axes[2]
+    assert any(np.allclose(line.get_ydata(), 20 * math.log10(1.6)) for line in peaks.lines)
+    nyquist = plots.nyquist(comparison, "pid").axes[0]
+    circle = -1.0 + np.exp(1j * np.linspace(0.0, 2 * np.pi, 361)) / 1.6
+    assert any(len(line.get_xdata()) == circle.size and line.get_color() == "black"
+               and np.allclose(line.get_xdata(), circle.real) for line in nyquist.lines)

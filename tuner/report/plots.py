@@ -466,12 +466,21 @@ def _at(w: np.ndarray, values: np.ndarray, frequency: float) -> float:
     return float(np.interp(np.log10(frequency), np.log10(w), values))
 
 
+def _frequency_bound(comparison: Comparison, loop: str, metric: str) -> float | None:
+    """The spec's ``frequency:`` bound ``metric`` (e.g. ``sensitivity_peak.max``) of
+    ``loop``, as the controllers' records hold it (None if none does)."""
+    return next((k.bound for c in comparison.controllers
+                 for k in c.summary.evaluation.constraints
+                 if (k.scenario, k.signal, k.metric) == ("frequency", loop, metric)), None)
+
+
 def bode(comparison: Comparison, loop: str) -> MplFigure:
     """Loop ``loop``'s responses against frequency, one colour per controller: the Bode
     magnitude and phase of ``L`` with the gain margin (a bar from ``|L|`` up to 0 dB at
     the phase crossover) and the phase margin (a bar from -180° to the phase at the gain
-    crossover); ``|S|`` (solid) and ``|T|`` (dashed); the closed loop from the loop's
-    reference to its measurement, a dot at its -3 dB bandwidth."""
+    crossover); ``|S|`` (solid) and ``|T|`` (dashed) with the spec's bounds on their
+    peaks in black; the closed loop from the loop's reference to its measurement, a dot
+    at its -3 dB bandwidth."""
     margins = (0.85, 0.15, 0.35, 0.5)
     figure = _figure(8.0, 0.85 + 1.9 * 4, margins, hspace=0.15)
     magnitude, phase, peaks, tracking = figure.subplots(4, 1, sharex=True)
@@ -500,11 +509,16 @@ def bode(comparison: Comparison, loop: str) -> MplFigure:
             phase.plot([m.gain_crossover] * 2, [-180.0, -180.0 + m.phase_margin_deg],
                        linewidth=2.5, marker="o", markersize=3, alpha=0.7, **style)
         if math.isfinite(m.bandwidth):
-            tracking.plot([m.bandwidth], [closed[0] - 10 * np.log10(2.0)], "o", markersize=5,
+            tracking.plot([m.bandwidth], [_at(w, closed, m.bandwidth)], "o", markersize=5,
                           **style)
     magnitude.axhline(0.0, color="0.4", linewidth=0.8)
     phase.axhline(-180.0, color="0.4", linewidth=0.8)
     peaks.axhline(0.0, color="0.4", linewidth=0.8)
+    for metric, style in (("sensitivity_peak.max", "-"), ("complementary_peak.max", "--")):
+        bound = _frequency_bound(comparison, loop, metric)
+        if bound is not None and bound > 0:   # the spec's Ms and Mt bounds, in black
+            peaks.axhline(20 * np.log10(bound), color="black", linewidth=1.0,
+                          linestyle=style, alpha=0.8)
     for ax, label in ((magnitude, "|L| (dB)"), (phase, "phase of L (°)"),
                       (peaks, "|S| solid, |T| dashed (dB)"),
                       (tracking, "|R|, reference to\nmeasurement (dB)")):
@@ -524,7 +538,9 @@ def bode(comparison: Comparison, loop: str) -> MplFigure:
 def nyquist(comparison: Comparison, loop: str) -> MplFigure:
     """The Nyquist curve of loop ``loop``'s ``L`` (positive frequencies), one colour per
     controller, with the unit circle, the critical point -1 and, dotted around -1 in
-    each controller's colour, the circle of radius ``1/Ms`` that the curve touches."""
+    each controller's colour, the circle of radius ``1/Ms`` that the curve touches; in
+    black, the circle of the spec's bound on Ms, which a design that meets it stays out
+    of."""
     margins = (0.75, 0.2, 0.35, 0.6)
     figure = _figure(6.0, 5.4, margins)
     ax = figure.subplots()
@@ -539,6 +555,11 @@ def nyquist(comparison: Comparison, loop: str) -> MplFigure:
         if 0 < m.peak_sensitivity < math.inf:
             disk = -1.0 + circle / m.peak_sensitivity
             ax.plot(disk.real, disk.imag, color=colour(i), linestyle=":", linewidth=1.2)
+    bound = _frequency_bound(comparison, loop, "sensitivity_peak.max")
+    if bound is not None and bound > 0:
+        disk = -1.0 + circle / bound
+        ax.plot(disk.real, disk.imag, color="black", linewidth=1.0,
+                label=_text(f"Ms bound {bound:g}: the curve stays outside"))
     ax.plot([-1.0], [0.0], "+", color="black", markersize=10, markeredgewidth=1.5,
             label="-1")
     ax.set_xlim(-3.0, 1.5)
