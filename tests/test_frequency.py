@@ -10,6 +10,9 @@ import control
 import numpy as np
 import pytest
 import scipy.optimize
+import yaml
+
+import tuner
 
 from tuner import spec as spec_module
 from tuner.analysis import frequency
@@ -448,3 +451,46 @@ def test_the_report_lists_each_side_with_its_value(tmp_path):
         assert sign in line
         value = rows[metric].value
         assert ("undefined" in line) if np.isnan(value) else (f"{value:.4g}" in line)
+
+
+def test_peak_frequencies_are_where_python_control_finds_the_peaks():
+    """The frequencies of |S|, |T| and |S - 1/2|'s largest values on the grid: the robot's
+    tuned loops, against python-control's response of the same loops on that grid."""
+    problem, values = _case("robot")
+    responses = frequency.LoopResponses.of(problem, values, frequency.plants_of(problem),
+                                           np.zeros(1, dtype=int))
+    found = frequency.peak_frequencies(responses, points=2000)[0]
+    lin = linearise(problem, operating_state(problem))
+    grid = frequency_grid(problem.controller.dt, 2000)
+    for j, (c, g) in enumerate(loop_transfers(problem, values, lin)):
+        loop = _response(control.ss(c) * g, grid)
+        s = 1 / (1 + loop)
+        for k, curve in enumerate((s, loop * s, s - 0.5)):
+            assert found[j, k] == grid[np.argmax(np.abs(curve))]
+
+
+@pytest.mark.slow
+def test_the_nlp_refines_its_grid_where_an_exact_bound_is_missed(monkeypatch, tmp_path):
+    """On a grid of 6 frequencies IPOPT ends with Ms above a tight bound (the peak falls
+    between the points); with the peaks of its end point added to the grid it meets it."""
+    from tuner.optimisers import gradient
+
+    document = yaml.safe_load((ROOT / "configs" / "linear_third_order_margins.yaml").read_text())
+    document["frequency"]["pid"]["sensitivity_peak"] = {"max": 1.3}
+    document.pop("baseline")
+    (tmp_path / "tight.yaml").write_text(yaml.safe_dump(document))
+    spec = spec_module.load(tmp_path / "tight.yaml")
+    monkeypatch.setattr(gradient, "FREQUENCY_POINTS", 6)
+
+    def ms(refinements: int, run: str) -> tuple[float, str]:
+        monkeypatch.setattr(gradient, "REFINEMENTS", refinements)
+        result = tuner.tune(spec, budget=3000, seed=1, optimiser="ipopt", out=tmp_path / run,
+                            check=False, baselines=False, report=False)
+        (found,) = [c for c in result.evaluation.constraints
+                    if c.metric == "sensitivity_peak.max"]
+        return found.value, result.message
+
+    coarse, _ = ms(0, "coarse")
+    refined, message = ms(2, "refined")
+    assert coarse > 1.3
+    assert refined <= 1.3 and "frequency grid refined" in message

@@ -61,7 +61,7 @@ from tuner.plants.contract import Plant
 from tuner.simulation.loop_model import LoopModel
 
 __all__ = ["QUANTITIES", "SampledPlant", "LoopResponses", "zoh_plants", "plants_of",
-           "loop_quantities"]
+           "loop_quantities", "peak_frequencies"]
 
 #: The quantities and their units, in the order of the spec's keys.
 QUANTITIES = {"gain_margin": "dB", "phase_margin": "deg", "disk_margin": "alpha",
@@ -495,3 +495,16 @@ def loop_quantities(responses: LoopResponses, points: int = 1000) -> dict[str, n
         else:
             out[name][rows_stable] = target
     return out
+
+
+def peak_frequencies(responses: LoopResponses, points: int = 5000) -> np.ndarray:
+    """``(N, L, 3)`` where each loop's ``|S_j|``, ``|T_j|`` and ``|S_j - 1/2|`` (the disk
+    margin's) peak on a grid of ``points`` (``frequency_grid``), rad/s: the frequencies a
+    smooth form on a coarser grid should hold its bounds at too."""
+    grid = frequency_grid(responses.plant.dt, points)
+    n = responses.gains.shape[0]
+    with np.errstate(all="ignore"):
+        on_grid = responses.responses(np.broadcast_to(grid, (n, grid.size)), grid)
+        curves = np.stack([np.abs(on_grid["S"]), np.abs(on_grid["T"]),
+                           np.abs(on_grid["S"] - 0.5)], axis=-1)     # (N, F, L, 3)
+    return grid[np.argmax(np.nan_to_num(curves, nan=-np.inf), axis=1)]

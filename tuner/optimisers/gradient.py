@@ -46,6 +46,7 @@ from tuner.objectives.specs import Channel
 from tuner.objectives.smooth import (Smoothing, input_constraint, input_value, response_constraint,
                                      response_value)
 from tuner.simulation.compiled import CompileError, build, warn_fallback
+from tuner.analysis.frequency import LoopResponses, loop_quantities, peak_frequencies
 from tuner.analysis.linear import frequency_grid
 from tuner.controllers.fuzzy.loop import FuzzyLoop
 from tuner.controllers.loops import mixing_name
@@ -61,6 +62,9 @@ __all__ = ["SmoothProblem", "smoothing", "check_smooth", "smooth_problem", "Poli
 
 #: Frequencies of the grid on which the smooth frequency constraints hold.
 FREQUENCY_POINTS = 200
+#: Most times a polish adds the frequencies where its end point's exact frequency
+#: quantities violate a bound to the grid and polishes again (`Polisher.polish`).
+REFINEMENTS = 2
 #: The frequency quantities the NLP takes a bound on, and on which side: the disk around
 #: -1 that implies each (`frequency_constraints`).
 SMOOTH_FREQUENCY = {("gain_margin", "min"), ("phase_margin", "min"), ("disk_margin", "min"),
@@ -152,11 +156,13 @@ def check_smooth(problem: Problem) -> None:
 
 
 def smooth_problem(problem: Problem, smoothing: Smoothing,
-                   held: dict[str, float] | None = None) -> SmoothProblem:
+                   held: dict[str, float] | None = None,
+                   refined: tuple[float, ...] = ()) -> SmoothProblem:
     """Build the smooth cost and constraints of ``problem`` over its unit cube.
 
     Integer parameters (rule consequents) are not variables: ``held`` gives
-    their values, which enter the closed loop as numbers.
+    their values, which enter the closed loop as numbers. ``refined``: frequencies
+    (rad/s) the frequency bounds hold at besides their grid (`frequency_constraints`).
 
     Raises
     ------
@@ -197,7 +203,7 @@ def smooth_problem(problem: Problem, smoothing: Smoothing,
                                         smoothing=smoothing)
             constraints.append(g)  # an envelope's g has an entry per bounded sample
             labels.extend([f"{c.scenario}.{c.signal}.{c.metric}"] * g.numel())
-    for g, label in frequency_constraints(problem, values):
+    for g, label in frequency_constraints(problem, values, refined):
         constraints.append(g)
         labels.append(label)
     return SmoothProblem(z, free, ca.MX(cost), ca.vertcat(*constraints), tuple(labels))
@@ -228,9 +234,11 @@ def _controller(loop: Any, values: dict[str, Any], z: complex) -> Complex:
             ki * integral.imag + kd * derivative[1])
 
 
-def frequency_constraints(problem: Problem, values: dict[str, Any]) -> list[tuple[Any, str]]:
+def frequency_constraints(problem: Problem, values: dict[str, Any],
+                          refined: tuple[float, ...] = ()) -> list[tuple[Any, str]]:
     """The spec's frequency bounds as smooth constraints ``g <= 0`` on a grid of
-    ``FREQUENCY_POINTS`` frequencies (``frequency_grid``), on the nominal plant.
+    ``FREQUENCY_POINTS`` frequencies (``frequency_grid``) and the ``refined`` ones (rad/s,
+    where `Polisher.polish` found an exact bound violated), on the nominal plant.
 
     Each loop's margins and peaks bound how close ``L_j`` (broken at its output, the
     others closed, `tuner.analysis.frequency`) comes to -1, so they are one disk per loop:
@@ -245,7 +253,7 @@ def frequency_constraints(problem: Problem, values: dict[str, Any]) -> list[tupl
     terms = [t for t in problem.objective.screens if isinstance(t, FrequencyConstraints)]
     if not terms:
         return []
-    grid = frequency_grid(problem.controller.dt, FREQUENCY_POINTS)
+    grid = np.union1d(frequency_grid(problem.controller.dt, FREQUENCY_POINTS), refined)
     plant = problem.frequency_plant.response(grid[None, :], np.zeros(1, dtype=int))[0]
     controller = problem.controller
     loops = controller.loops
@@ -338,8 +346,11 @@ class Polisher:
 
     def __init__(self, problem: Problem, smoothing: Smoothing,
                  held: dict[str, float] | None = None, jit: bool = False,
-                 tol: float = 1e-6, max_iter: int = 200) -> None:
-        self.smooth = smooth_problem(problem, smoothing, held)
+                 tol: float = 1e-6, max_iter: int = 200,
+                 refined: tuple[float, ...] = ()) -> None:
+        self._args = (problem, smoothing, held, jit, tol, max_iter)
+        self.refined = refined
+        self.smooth = smooth_problem(problem, smoothing, held, refined)
         self.n_free = int(self.smooth.free.size)
         self.n_constraints = int(self.smooth.constraints.numel())
         self._max_iter = max_iter
@@ -387,11 +398,48 @@ class Polisher:
         budget = min(budget, tracker.remaining) - 1
         if budget < 1 + self.simulations_per_iteration:
             return "not started (budget below one iteration)"
-        z, simulations, status = self.solve(z0, budget)
+        bounded = any(isinstance(t, FrequencyConstraints)
+                      for t in self._args[0].objective.screens)
+        # with frequency bounds, half the budget is kept for polishing on a refined grid
+        z, simulations, status = self.solve(z0, budget // 2 if bounded else budget)
+        polisher = self
+        for _ in range(REFINEMENTS):
+            missed = polisher.missed(z)
+            left = budget - simulations - 1   # one for this end point's exact loss
+            if not missed or left < 1 + polisher.simulations_per_iteration:
+                break
+            tracker(z[None, :])   # the end point before the refinement is kept if better
+            budget -= 1
+            polisher = Polisher(*self._args, refined=tuple(sorted({*polisher.refined,
+                                                                   *missed})))
+            z, spent, status = polisher.solve(z, left)
+            simulations += spent
+            status += f" (frequency grid refined at {len(polisher.refined)} points)"
         tracker(z[None, :])
         tracker.charge(simulations)
         tracker.end_iteration()
         return status
+
+    def missed(self, z: np.ndarray) -> tuple[float, ...]:
+        """Where the frequency grid misses a bound: when the exact frequency quantities
+        (`FrequencyConstraints`) of the point ``z`` violate a bound, the frequencies of
+        its loops' peaks (`peak_frequencies`) and crossovers not yet on the grid; else
+        none."""
+        problem = self._args[0]
+        terms = [t for t in problem.objective.screens if isinstance(t, FrequencyConstraints)]
+        if not terms:
+            return ()
+        values = problem.candidate_values(np.asarray(z)[None, :])
+        nominal = FrequencyConstraints(terms[0].bounds)
+        if not nominal.violation(nominal.values(problem, values), problem.margin)[0] > 0:
+            return ()
+        responses = LoopResponses.of(problem, values, problem.frequency_plant,
+                                     np.zeros(1, dtype=int))
+        quantities = loop_quantities(responses)
+        found = np.concatenate([peak_frequencies(responses).ravel(),
+                                quantities["crossover"].ravel(),
+                                quantities["phase_crossover"].ravel()])
+        return tuple(sorted({float(w) for w in found if np.isfinite(w)} - set(self.refined)))
 
     def evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """Smooth cost and ``(C,)`` constraints at a full unit-cube point ``z``."""
