@@ -255,6 +255,7 @@ def test_validate_and_list_shipped_configs() -> None:
         assert word in result.stdout
 
 
+@pytest.mark.slow
 def test_check_declares_the_papers_scenario_infeasible() -> None:
     result = run_cli("check", str(ROOT / "configs" / "nasir2011_literal.yaml"))
     assert result.returncode == 1

@@ -304,6 +304,7 @@ def _polish(jit: bool) -> tuple[np.ndarray, int, str]:
                           10_000)
 
 
+@pytest.mark.slow
 def test_the_nlp_compiles_through_the_same_build_and_falls_back_alike(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))

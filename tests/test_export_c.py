@@ -83,8 +83,10 @@ def recorded_vectors(run: Path, problem: tuner.api.Problem, samples: list[int]) 
 
 # --- every shipped config family, from a short tune -------------------------------------------
 
-FAMILIES = ["balancing_robot_pid", "balancing_robot_flc", "linear_third_order_pidstd",
-            "mimo_state_space_pid", "balancing_robot_pid_noisy",
+FAMILIES = ["balancing_robot_pid", "balancing_robot_flc",
+            pytest.param("linear_third_order_pidstd", marks=pytest.mark.slow),
+            pytest.param("mimo_state_space_pid", marks=pytest.mark.slow),
+            pytest.param("balancing_robot_pid_noisy", marks=pytest.mark.slow),
             pytest.param("balancing_robot_flc_smooth", marks=pytest.mark.slow),
             pytest.param("double_pendulum_pdpid", marks=pytest.mark.slow),
             pytest.param("double_pendulum_flc", marks=pytest.mark.slow)]

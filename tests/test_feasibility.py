@@ -157,6 +157,7 @@ def test_small_tilt_recovery_resimulated_with_solve_ivp() -> None:
         assert abs(x[ROBOT.state_names.index(name)] - value) <= tol, name
 
 
+@pytest.mark.slow
 def test_small_tilt_check_reports_min_time() -> None:
     report = check(robot_problem(0.2))
     assert report.feasible
@@ -170,6 +171,7 @@ def test_position_step_is_feasible() -> None:
     assert result.x[-1, 0] == pytest.approx(1.0, abs=0.02)
 
 
+@pytest.mark.slow
 def test_min_time_grows_with_tighter_limit() -> None:
     fast = min_time(robot_problem(0.1, volts=20.0), tol=0.01)
     slow = min_time(robot_problem(0.1, volts=10.0), tol=0.01)

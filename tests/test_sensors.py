@@ -252,6 +252,7 @@ def start_tune(spec: Path, out: Path) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
+@pytest.mark.slow
 def test_a_killed_noisy_tune_resumes_to_the_uninterrupted_gains(tmp_path: Path) -> None:
     spec = real_spec(tmp_path, optimiser={"name": "cmaes", "budget": 64,
                                           "options": {"popsize": 8}})

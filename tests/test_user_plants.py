@@ -308,6 +308,7 @@ def user_spec(folder: Path, plant_id: str = "pendulum", **plant: object) -> Path
     return path
 
 
+@pytest.mark.slow
 def test_a_plugin_plant_tunes_and_checks_through_the_cli(tmp_path: Path) -> None:
     plugin = plugin_file(tmp_path, "userplants")
     spec = user_spec(tmp_path, params={"c": 0.3})
