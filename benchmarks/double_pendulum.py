@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,21 +27,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from timing import best_of  # noqa: E402
+
 from tuner.plants.double_pendulum_payload import DoublePendulumPayload  # noqa: E402
 from tuner.maths.ops import NUMPY  # noqa: E402
 from tuner.problem.build import build
 from tuner.spec import load  # noqa: E402
 
 CONFIG = ROOT / "configs" / "double_pendulum_pdpid.yaml"
-
-
-def _best_of(function, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:
@@ -55,12 +47,12 @@ def main() -> None:
     x[:, 4] += 0.2
     u, d = rng.normal(0, 50, (k, 4)), rng.normal(0, 50, (k, 4))
     plant.dynamics(x, u, d, NUMPY)
-    t = _best_of(lambda: plant.dynamics(x, u, d, NUMPY), 20)
+    t = best_of(lambda: plant.dynamics(x, u, d, NUMPY), 20)[0]
     print(f"dynamics, K = {k}: {t * 1e3:.2f} ms per call, {t / k * 1e6:.2f} us per row")
 
     problem = build(load(CONFIG))
     values = {name: np.full(k, v) for name, v in problem.values.items()}
-    t = _best_of(lambda: problem.simulate(values), 1)
+    t = best_of(lambda: problem.simulate(values), 1)[0]
     print(f"closed loop ({problem.n_scenarios} scenarios x 6 s, 10 ms), K = {k} candidates: "
           f"{t:.1f} s, {t / k * 1e3:.1f} ms per candidate")
 

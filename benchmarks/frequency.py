@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,21 +28,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from timing import best_of  # noqa: E402
+
 from tuner.analysis.linear import linearise, loop_margins, operating_state  # noqa: E402
 from tuner.problem.build import build  # noqa: E402
 from tuner.problem.problem import FrequencyConstraints  # noqa: E402
 from tuner.spec import load  # noqa: E402
 
 CONFIGS = ("linear_third_order_margins.yaml", "balancing_robot_pid_margins.yaml")
-
-
-def _best_of(function, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:
@@ -57,11 +49,11 @@ def main() -> None:
         z = np.random.default_rng(0).random((args.k, problem.space.dim))
         values = problem.candidate_values(z)
         term.values(problem, values)                  # the plant's linearisation, once
-        batched = _best_of(lambda: term.values(problem, values), args.repeats)
+        batched = best_of(lambda: term.values(problem, values), args.repeats)[0]
         lin = linearise(problem, operating_state(problem))
         single = [{n: float(v[k]) for n, v in values.items()} for k in range(args.k)]
-        one_by_one = _best_of(lambda: [loop_margins(problem, v, lin) for v in single], 1)
-        simulation = _best_of(lambda: problem.objective.loss(problem, values), args.repeats)
+        one_by_one = best_of(lambda: [loop_margins(problem, v, lin) for v in single], 1)[0]
+        simulation = best_of(lambda: problem.objective.loss(problem, values), args.repeats)[0]
         print(f"{name}: K = {args.k}: batched {batched * 1e3:.1f} ms, python-control "
               f"{one_by_one * 1e3:.0f} ms ({one_by_one / batched:.1f}x), simulation "
               f"{simulation * 1e3:.1f} ms (batched term / simulation "

@@ -18,13 +18,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from timing import best_of  # noqa: E402
 
 from tuner.plants.linear import LinearPlant  # noqa: E402
 from tuner.problem.build import build  # noqa: E402
@@ -43,15 +44,6 @@ class _Integrated(LinearPlant):
         return super().__getattribute__(name)
 
 
-def _best_of(function, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = function()
-        times.append(time.perf_counter() - start)
-    return min(times), out
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--k", type=int, default=1024, help="candidates per call")
@@ -60,11 +52,11 @@ def main() -> None:
     for name in CONFIGS:
         problem = build(load(ROOT / "configs" / name))
         values = {key: np.full(args.k, value) for key, value in problem.values.items()}
-        exact_time, exact = _best_of(lambda: problem.simulate(values), args.repeats)
+        exact_time, exact = best_of(lambda: problem.simulate(values), args.repeats)
         fields = {f.name: getattr(problem.plant, f.name)
                   for f in dataclasses.fields(problem.plant)}
         integrated = dataclasses.replace(problem, plant=_Integrated(**fields))
-        rk4_time, rk4 = _best_of(lambda: integrated.simulate(values), args.repeats)
+        rk4_time, rk4 = best_of(lambda: integrated.simulate(values), args.repeats)
         error = float(np.nanmax(np.abs(rk4.outputs - exact.outputs)))
         print(f"{name}: K = {args.k}, exact step {exact_time:.3f} s, RK4 {rk4_time:.3f} s, "
               f"RK4 / exact = {rk4_time / exact_time:.2f}; largest output difference "

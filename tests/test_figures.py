@@ -4,6 +4,7 @@ data point, every text fits in its figure, one colour per controller in every fi
 from __future__ import annotations
 
 import json
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,25 @@ def data_points(figure: Figure) -> np.ndarray:
     return np.concatenate(points) if points else np.zeros((0, 2))
 
 
+def texts_outside(figure: Figure, renderer: Any) -> list[tuple[str, Any]]:
+    """Every text of a drawn figure (titles, labels, legends, each axis's ticks) whose box
+    leaves the figure: tick labels count where matplotlib draws them (ticks within the
+    view), through their axis' extent; every other text on its own."""
+    frame = figure.bbox
+    ticks = {id(label) for ax in figure.axes for axis in (ax.xaxis, ax.yaxis)
+             for tick in axis.get_major_ticks() + axis.get_minor_ticks()
+             for label in (tick.label1, tick.label2)}
+    boxes = [(text.get_text(), text.get_window_extent(renderer))
+             for text in figure.findobj(Text) if id(text) not in ticks
+             and text.get_visible() and text.get_text().strip()]
+    boxes += [(f"ticks of {axis.axis_name}", axis.get_tightbbox(renderer))
+              for ax in figure.axes if ax.get_visible() for axis in (ax.xaxis, ax.yaxis)
+              if axis.get_tightbbox(renderer) is not None]
+    return [(what, box) for what, box in boxes
+            if not (box.x0 >= frame.x0 - 1 and box.x1 <= frame.x1 + 1
+                    and box.y0 >= frame.y0 - 1 and box.y1 <= frame.y1 + 1)]
+
+
 def test_no_legend_covers_data_and_every_text_fits_its_figure(comparison) -> None:
     figures = every_figure(comparison)
     assert len(figures) == 1 + 2 * 2 + 2 * 3  # convergence, 2 scenarios, 3 fuzzy loops
@@ -78,22 +98,7 @@ def test_no_legend_covers_data_and_every_text_fits_its_figure(comparison) -> Non
             box = legend.get_window_extent(renderer)
             covered = [p for p in points if box.contains(*p)]
             assert covered == [], (name, covered[:3])
-        frame = figure.bbox
-        # tick labels count where matplotlib draws them (ticks within the view), through
-        # their axis' extent; every other text on its own
-        ticks = {id(label) for ax in figure.axes for axis in (ax.xaxis, ax.yaxis)
-                 for tick in axis.get_major_ticks() + axis.get_minor_ticks()
-                 for label in (tick.label1, tick.label2)}
-        boxes = [(text.get_text(), text.get_window_extent(renderer))
-                 for text in figure.findobj(Text) if id(text) not in ticks
-                 and text.get_visible() and text.get_text().strip()]
-        boxes += [(f"ticks of {axis.axis_name}", axis.get_tightbbox(renderer))
-                  for ax in figure.axes if ax.get_visible() for axis in (ax.xaxis, ax.yaxis)
-                  if axis.get_tightbbox(renderer) is not None]
-        for what, box in boxes:
-            assert (box.x0 >= frame.x0 - 1 and box.x1 <= frame.x1 + 1
-                    and box.y0 >= frame.y0 - 1 and box.y1 <= frame.y1 + 1), \
-                (name, what, box, frame)
+        assert texts_outside(figure, renderer) == [], name
 
 
 def line_colours(figure: Figure) -> dict[str, str]:

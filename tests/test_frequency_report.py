@@ -12,12 +12,11 @@ from types import SimpleNamespace
 import control
 import numpy as np
 import pytest
-from matplotlib.text import Text
 
 import tuner
 from support import ROOT, margin_figures
 from test_baseline_report import linear_spec
-from test_figures import data_points
+from test_figures import data_points, texts_outside
 from tuner.analysis.linear import linearise, loop_margins, loop_transfers, operating_state
 from tuner.cli import main
 from tuner.problem.build import build
@@ -211,20 +210,7 @@ def test_the_report_draws_each_loops_bode_and_nyquist_figures(runs) -> None:
         (legend,) = figure.legends
         box = legend.get_window_extent(renderer)
         assert len(points) > 0 and not any(box.contains(*p) for p in points)
-        # every text inside the figure: titles, labels, legend, and each axis's ticks
-        frame = figure.bbox
-        ticks = {id(label) for ax in figure.axes for axis in (ax.xaxis, ax.yaxis)
-                 for tick in axis.get_major_ticks() + axis.get_minor_ticks()
-                 for label in (tick.label1, tick.label2)}
-        boxes = [(text.get_text(), text.get_window_extent(renderer))
-                 for text in figure.findobj(Text) if id(text) not in ticks
-                 and text.get_visible() and text.get_text().strip()]
-        boxes += [(f"ticks of {axis.axis_name}", axis.get_tightbbox(renderer))
-                  for ax in figure.axes for axis in (ax.xaxis, ax.yaxis)
-                  if axis.get_tightbbox(renderer) is not None]
-        for what, box in boxes:
-            assert (box.x0 >= frame.x0 - 1 and box.x1 <= frame.x1 + 1
-                    and box.y0 >= frame.y0 - 1 and box.y1 <= frame.y1 + 1), (what, box)
+        assert texts_outside(figure, renderer) == []
 
 
 def test_a_fuzzy_loop_has_no_margins(tmp_path: Path) -> None:
