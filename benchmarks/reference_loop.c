@@ -99,7 +99,6 @@ void reference_loop(int k, int n, double dt, const double *x0, const double *gai
     const double tf_t = loop[3], low_t = loop[4], high_t = loop[5];
     const double w_lp = mix[0], w_lt = mix[1], w_rp = mix[2], w_rt = mix[3];
     const double low_u = input[0], high_u = input[1];
-    const double h = dt;
     for (int start = 0; start < k; start += BLOCK) {
         const int lanes = k - start < BLOCK ? k - start : BLOCK;
         double s[6][BLOCK];
@@ -159,15 +158,15 @@ void reference_loop(int k, int n, double dt, const double *x0, const double *gai
                 previous_t[i] = e_t;
                 /* one RK4 step with the inputs held */
                 const state k1 = dynamics(z, vl, vr);
-                const state k2 = dynamics(moved(z, 0.5 * h, k1), vl, vr);
-                const state k3 = dynamics(moved(z, 0.5 * h, k2), vl, vr);
-                const state k4 = dynamics(moved(z, h, k3), vl, vr);
-                s[0][i] = z.x + (h / 6.0) * SLOPE(x);
-                s[1][i] = z.x_dot + (h / 6.0) * SLOPE(x_dot);
-                s[2][i] = z.theta + (h / 6.0) * SLOPE(theta);
-                s[3][i] = z.theta_dot + (h / 6.0) * SLOPE(theta_dot);
-                s[4][i] = z.delta + (h / 6.0) * SLOPE(delta);
-                s[5][i] = z.delta_dot + (h / 6.0) * SLOPE(delta_dot);
+                const state k2 = dynamics(moved(z, 0.5 * dt, k1), vl, vr);
+                const state k3 = dynamics(moved(z, 0.5 * dt, k2), vl, vr);
+                const state k4 = dynamics(moved(z, dt, k3), vl, vr);
+                s[0][i] = z.x + (dt / 6.0) * SLOPE(x);
+                s[1][i] = z.x_dot + (dt / 6.0) * SLOPE(x_dot);
+                s[2][i] = z.theta + (dt / 6.0) * SLOPE(theta);
+                s[3][i] = z.theta_dot + (dt / 6.0) * SLOPE(theta_dot);
+                s[4][i] = z.delta + (dt / 6.0) * SLOPE(delta);
+                s[5][i] = z.delta_dot + (dt / 6.0) * SLOPE(delta_dot);
             }
         }
         const double t = n * dt;
