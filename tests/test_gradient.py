@@ -274,18 +274,52 @@ def test_gradient_optimisers_tune_the_double_pendulum(optimiser: str, budget: in
     assert status in (0, 1)  # 1: a constraint or the linear stability verdict fails
     history = [yaml.safe_load(line) for line in (out / "history.jsonl").read_text().splitlines()]
     summary = yaml.safe_load((out / "summary.json").read_text())
-    # IPOPT stops between iterations, and its line searches here try more points than the
-    # two an iteration is budgeted for: the budget may be overrun by up to two iterations
     problem = build(spec_module.load(DPP_PID))
-    iteration = Polisher(problem, Smoothing()).simulations_per_iteration
     assert summary["optimiser"] == optimiser
-    assert summary["nfev"] <= budget + 2 * iteration
+    assert summary["nfev"] <= budget
     # the answer written is the one the exact loss (with its stability screen) ranked best
     tuned = tuned_point(problem, out / "gains.yaml")
     assert problem.loss(tuned[None])[0] == pytest.approx(history[-1]["best_loss"], rel=1e-6)
     assert history[-1]["best_loss"] <= history[0]["best_loss"]
     if optimiser == "hybrid":  # its first polish meets every constraint
         assert history[-1]["best_feasible"]
+
+
+ENVELOPE = ROOT / "configs" / "linear_third_order_envelope.yaml"
+
+
+@pytest.mark.parametrize("optimiser", ["ipopt", "hybrid"])
+@pytest.mark.parametrize("config", [ENVELOPE, ROOT / "configs" / "linear_third_order_margins.yaml"])
+def test_gradient_optimisers_keep_the_budget_as_a_hard_cap(optimiser: str, config: Path) -> None:
+    # IPOPT's line searches on the envelope try about four points an iteration, twice what
+    # one is budgeted for; the margins' polish refines its frequency grid under the same cap
+    problem = build(spec_module.load(config))
+    rows = []
+
+    def exact(Z: np.ndarray) -> np.ndarray:
+        rows.append(len(Z))
+        return problem.loss(Z)
+
+    result = get_optimiser(optimiser)(exact, problem.space.dim, 300, np.random.default_rng(0),
+                                      problem=problem)
+    assert sum(rows) < result.nfev <= 300   # the exact rows and IPOPT's rollouts
+
+
+def test_a_polish_counts_every_call_ipopt_makes_and_stops_within_its_budget() -> None:
+    problem = build(spec_module.load(ENVELOPE))
+    start = problem.space.start()
+    few = Polisher(problem, Smoothing(), max_iter=5)
+    _, spent, status = few.solve(start, 10_000)
+    assert status == "Maximum_Iterations_Exceeded"
+    stats = few._solver.stats()   # IPOPT's own count of its calls, which leaves out one
+    # call of the objective and one of the constraints that CasADi makes besides
+    assert spent == (1 + 2 + stats["n_call_nlp_f"] + stats["n_call_nlp_g"]
+                     + few._gradient_cost * stats["n_call_nlp_grad_f"]
+                     + few._jacobian_cost * stats["n_call_nlp_jac_g"])
+    polisher = Polisher(problem, Smoothing())
+    for budget in (60, 100, 150):
+        _, spent, _ = polisher.solve(start, budget)
+        assert budget - polisher.simulations_per_iteration < spent <= budget
 
 
 def test_ipopt_rejects_integer_parameters() -> None:

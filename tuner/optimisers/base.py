@@ -178,9 +178,15 @@ class BestTracker:
     def charge(self, count: int) -> None:
         """Count ``count`` simulations run outside ``fun`` (a gradient method's rollouts).
 
-        They may overrun the budget (a method that cannot stop mid-way); the next
-        call of the tracker then stops the run.
+        The method keeps them within the budget, which stays a hard cap.
+
+        Raises
+        ------
+        ValueError
+            If ``count`` is more than `remaining`.
         """
+        if count > self.remaining:
+            raise ValueError(f"{count} simulations charged, {self.remaining} remain")
         self.nfev += count
 
     def end_iteration(self, intermediate_result: Any = None) -> None:

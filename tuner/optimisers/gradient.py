@@ -26,11 +26,12 @@ forward sweep ``FORWARD_SWEEP`` (2). An objective gradient (one forward pass and
 one reverse sweep) counts 6; a constraint Jacobian counts
 ``1 + min(2 P, 5 C)`` for P free parameters and C constraints (P forward or C
 reverse sweeps, whichever is cheaper). The scoring of the end point by the exact
-loss is one more. IPOPT's iteration limit is set from the remaining budget at the
-cost of one iteration with two trial points (the mean we measured on the robot);
-a polish whose budget does not cover one iteration is not started, and a line
-search that backtracks more than that can overrun the budget by a few
-simulations, which are counted.
+loss is one more. Every call IPOPT makes is counted as it is made (`_Counted`, on a
+`_Ledger`), and the budget is a hard cap: the iteration callback stops IPOPT once the
+simulations spent and one iteration's with two trial points (the mean we measured
+on the robot) would pass it, and a call within an iteration that would pass it (a
+line search backtracking further) is refused, which ends the polish. A polish whose
+budget does not cover one iteration is not started.
 """
 
 from __future__ import annotations
@@ -353,22 +354,37 @@ class Polisher:
         self.smooth = smooth_problem(problem, smoothing, held, refined)
         self.n_free = int(self.smooth.free.size)
         self.n_constraints = int(self.smooth.constraints.numel())
-        self._max_iter = max_iter
         self._function = self.smooth.function()
         scale = ca.MX.sym("cost_scale")
-        nlp = {"x": self.smooth.z, "p": scale,
-               "f": self.smooth.cost / scale, "g": self.smooth.constraints}
+        z, cost, g = self.smooth.z, self.smooth.cost / scale, self.smooth.constraints
+        functions = _nlp_functions({
+            "nlp_f": (ca.Function("nlp_f", [z, scale], [cost], ["x", "p"], ["f"]), 1),
+            "nlp_g": (ca.Function("nlp_g", [z, scale], [g], ["x", "p"], ["g"]), 1),
+            "nlp_grad_f": (ca.Function("nlp_grad_f", [z, scale], [cost, ca.gradient(cost, z)],
+                                       ["x", "p"], ["f", "grad_f_x"]), self._gradient_cost),
+            "nlp_jac_g": (ca.Function("nlp_jac_g", [z, scale], [g, ca.jacobian(g, z)],
+                                      ["x", "p"], ["g", "jac_g_x"]), self._jacobian_cost)}, jit)
+        self._ledger = _Ledger()
+        self._counted = {name: _Counted(name, function, charge, self._ledger)
+                         for name, (function, charge) in functions.items()}
+        x, p = ca.MX.sym("x", self.n_free), ca.MX.sym("p")
+        nlp = {"x": x, "p": p, "f": self._counted["nlp_f"](x, p),
+               "g": self._counted["nlp_g"](x, p)}
         options: dict[str, Any] = {
             "print_time": False,
+            "grad_f": self._counted["nlp_grad_f"], "jac_g": self._counted["nlp_jac_g"],
+            # a refused call's NaNs end a polish at its budget: not a warning's matter
+            "show_eval_warnings": False,
             # the quasi-Newton matrix starts (and stays) at least 10 I, so the first
             # steps, along the gradient of a cost scaled to 1, stay within about a
             # tenth of the cube: a polish nudges its start instead of leaping off
             "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
                       "hessian_approximation": "limited-memory",
                       "limited_memory_init_val": 10.0, "limited_memory_init_val_min": 10.0}}
-        self._limit = _IterationLimit(self.n_free, self.n_constraints, 1)
+        self._limit = _IterationLimit(self.n_free, self.n_constraints, 1, self._ledger,
+                                      self.simulations_per_iteration)
         options["iteration_callback"] = self._limit
-        self._solver = _ipopt(nlp, options, jit)
+        self._solver = ca.nlpsol("polish", "ipopt", nlp, options)
 
     @property
     def simulations_per_iteration(self) -> int:
@@ -447,7 +463,7 @@ class Polisher:
         return float(cost), np.array(g).ravel()
 
     def solve(self, z0: np.ndarray, budget: int) -> tuple[np.ndarray, int, str]:
-        """Polish from ``z0`` within about ``budget`` simulations.
+        """Polish from ``z0`` within ``budget`` simulations.
 
         Returns
         -------
@@ -458,58 +474,148 @@ class Polisher:
         """
         cost0, _ = self.evaluate(z0)
         scale = abs(cost0) if np.isfinite(cost0) and cost0 != 0 else 1.0
-        self._limit.start(max(1, min(self._max_iter,
-                                     (budget - 1) // self.simulations_per_iteration)))
+        self._ledger.start(budget)
+        self._limit.start()
         out = self._solver(x0=np.asarray(z0)[self.smooth.free], p=scale, lbx=0.0, ubx=1.0,
                            lbg=-np.inf, ubg=0.0)
-        stats = self._solver.stats()
-        simulations = (1 + stats["n_call_nlp_f"] + stats["n_call_nlp_g"]
-                       + self._gradient_cost * stats["n_call_nlp_grad_f"]
-                       + self._jacobian_cost * stats["n_call_nlp_jac_g"])
+        status = str(self._solver.stats()["return_status"])
+        if self._ledger.refused:
+            status += " (budget reached within an iteration)"
         z = np.array(z0, dtype=float)
         end = np.array(out["x"]).ravel() if self._limit.best is None else self._limit.best[1]
         z[self.smooth.free] = np.clip(end, 0.0, 1.0)
-        return z, simulations, str(stats["return_status"])
+        return z, self._ledger.spent, status
 
 
-def _ipopt(nlp: dict[str, ca.MX], options: dict[str, Any], jit: bool) -> ca.Function:
-    """IPOPT (a ``casadi.Function``) on ``nlp``; with ``jit``, on its compiled functions.
+def _nlp_functions(functions: dict[str, tuple[ca.Function, int]],
+                   jit: bool) -> dict[str, tuple[ca.Function, int]]:
+    """The functions IPOPT calls (``name: (function, charge)``); with ``jit``, compiled.
 
-    The compiled form is CasADi's C code of the NLP's functions (objective,
-    constraints and their derivatives), built by ``tuner.simulation.compiled.build`` like the
-    compiled simulation (same cache, key and flags, at ``-O1``: the code is large
-    and compiling it at ``-O3`` takes far longer, and serial). If the compiler
-    refuses it, a warning says so and IPOPT evaluates the NLP in CasADi's virtual
-    machine.
+    The compiled form is CasADi's C code of the functions, built by
+    ``tuner.simulation.compiled.build`` like the compiled simulation (same cache, key
+    and flags, at ``-O1``: the code is large and compiling it at ``-O3`` takes far
+    longer, and serial). If the compiler refuses it, a warning says so and IPOPT
+    evaluates the functions in CasADi's virtual machine.
     """
-    solver = ca.nlpsol("polish", "ipopt", nlp, options)
     if not jit:
-        return solver
-    code = ca.CodeGenerator("nlp")  # as solver.generate_dependencies, which writes to the cwd
-    code.add(solver.oracle())
-    for name in solver.get_function():
-        code.add(solver.get_function(name))
+        return functions
+    code = ca.CodeGenerator("nlp")
+    for function, _ in functions.values():
+        code.add(function)
     try:
         library = build(code.dump(), "nlp", "-O1", parallel=False)
     except CompileError as exc:
         warn_fallback(exc.reason, "ipopt evaluates the NLP uncompiled")
-        return solver
-    return ca.nlpsol("polish", "ipopt", str(library.path), options)
+        return functions
+    return {name: (ca.external(name, str(library.path)), charge)
+            for name, (_, charge) in functions.items()}
+
+
+class _Ledger:
+    """The simulations a polish has spent (module docstring) against its budget.
+
+    ``spent`` counts the start's smooth evaluation and every call of an NLP function
+    IPOPT made; ``refused`` is set once a call was refused because its charge would have
+    passed ``budget``.
+    """
+
+    def __init__(self) -> None:
+        self.start(1)
+
+    def start(self, budget: int) -> None:
+        """Begin a polish of at most ``budget`` simulations, the start's evaluation spent."""
+        self.budget = budget
+        self.spent = 1
+        self.refused = False
+
+    def charge(self, simulations: int) -> bool:
+        """Spend ``simulations`` if the budget allows them (True), else refuse (False)."""
+        if self.spent + simulations > self.budget:
+            self.refused = True
+            return False
+        self.spent += simulations
+        return True
+
+
+class _Counted(ca.Callback):
+    """One of IPOPT's NLP functions, charged to a `_Ledger` on every call.
+
+    A call the ledger refuses is not evaluated: its outputs are NaN, which IPOPT takes
+    for an evaluation error (it backtracks, then stops), so a polish never runs more
+    simulations than its budget. Derivatives, which IPOPT's set-up asks for but a
+    limited-memory solve never calls, are the wrapped function's.
+    """
+
+    def __init__(self, name: str, function: ca.Function, charge: int, ledger: _Ledger) -> None:
+        ca.Callback.__init__(self)
+        self._function = function
+        self._charge = charge
+        self._ledger = ledger
+        self.construct(name, {})
+
+    def get_n_in(self) -> int:
+        return self._function.n_in()
+
+    def get_n_out(self) -> int:
+        return self._function.n_out()
+
+    def get_name_in(self, i: int) -> str:
+        return self._function.name_in(i)
+
+    def get_name_out(self, i: int) -> str:
+        return self._function.name_out(i)
+
+    def get_sparsity_in(self, i: int) -> Any:
+        return self._function.sparsity_in(i)
+
+    def get_sparsity_out(self, i: int) -> Any:
+        return self._function.sparsity_out(i)
+
+    def has_forward(self, nfwd: int) -> bool:
+        return True
+
+    def get_forward(self, nfwd: int, name: str, inames: list[str], onames: list[str],
+                    opts: dict[str, Any]) -> ca.Function:
+        return _renamed(self._function.forward(nfwd), name, inames, onames, opts)
+
+    def has_reverse(self, nadj: int) -> bool:
+        return True
+
+    def get_reverse(self, nadj: int, name: str, inames: list[str], onames: list[str],
+                    opts: dict[str, Any]) -> ca.Function:
+        return _renamed(self._function.reverse(nadj), name, inames, onames, opts)
+
+    def eval(self, arg: Any) -> list[Any]:
+        if not self._ledger.charge(self._charge):
+            return [ca.DM.nan(self._function.sparsity_out(i))
+                    for i in range(self._function.n_out())]
+        return self._function.call(arg)
+
+
+def _renamed(function: ca.Function, name: str, inames: list[str], onames: list[str],
+             opts: dict[str, Any]) -> ca.Function:
+    """``function`` under the name and argument names CasADi asks a derivative to have."""
+    args = [ca.MX.sym(n, function.sparsity_in(i)) for i, n in enumerate(inames)]
+    return ca.Function(name, args, function.call(args), inames, onames, opts)
 
 
 class _IterationLimit(ca.Callback):
-    """IPOPT's iteration callback: stops it after ``iterations`` and keeps its best iterate.
+    """IPOPT's iteration callback: stops it before an iteration its budget may not cover,
+    and keeps its best iterate.
 
-    ``best`` is ``(scaled cost, x)`` of the lowest-cost iterate that met every
-    smooth constraint (None if none did): an interior-point method's last iterate
-    need not be feasible when the iteration limit stops it.
+    It stops IPOPT once the simulations spent (the `_Ledger`) and ``per_iteration`` more
+    (an iteration with two trial points) would pass the budget. ``best`` is ``(scaled
+    cost, x)`` of the lowest-cost iterate that met every smooth constraint (None if none
+    did): an interior-point method's last iterate need not be feasible when it is stopped.
     """
 
-    def __init__(self, nx: int, ng: int, np_: int) -> None:
+    def __init__(self, nx: int, ng: int, np_: int, ledger: _Ledger, per_iteration: int) -> None:
         ca.Callback.__init__(self)
         self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1,
                        "p": np_, "lam_p": np_}
-        self.start(1)
+        self._ledger = ledger
+        self._per_iteration = per_iteration
+        self.start()
         self.construct("iteration_limit", {})
 
     def get_n_in(self) -> int:
@@ -527,20 +633,19 @@ class _IterationLimit(ca.Callback):
     def get_sparsity_in(self, i: int) -> Any:
         return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
 
-    def start(self, iterations: int) -> None:
-        """Allow ``iterations`` more iterations and forget the previous run."""
-        self.iterations = iterations
-        self.seen = 0
+    def start(self) -> None:
+        """Forget the previous run."""
         self.best: tuple[float, np.ndarray] | None = None
 
     def eval(self, arg: Any) -> list[int]:
         values = dict(zip((ca.nlpsol_out(i) for i in range(ca.nlpsol_n_out())), arg))
         g = np.array(values["g"]).ravel()
         f = float(values["f"])
-        if (g.size == 0 or g.max() <= 0) and (self.best is None or f < self.best[0]):
+        if (np.isfinite(f) and (g.size == 0 or g.max() <= 0)
+                and (self.best is None or f < self.best[0])):
             self.best = (f, np.array(values["x"]).ravel())
-        self.seen += 1  # the first call is the start point (iteration 0)
-        return [int(self.seen > self.iterations)]
+        ledger = self._ledger
+        return [int(ledger.spent + self._per_iteration > ledger.budget)]
 
 
 def minimize(fun: Objective, dim: int, budget: int, rng: np.random.Generator,
