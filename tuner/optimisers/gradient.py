@@ -357,16 +357,19 @@ class Polisher:
         self._function = self.smooth.function()
         scale = ca.MX.sym("cost_scale")
         z, cost, g = self.smooth.z, self.smooth.cost / scale, self.smooth.constraints
-        functions = _nlp_functions({
-            "nlp_f": (ca.Function("nlp_f", [z, scale], [cost], ["x", "p"], ["f"]), 1),
-            "nlp_g": (ca.Function("nlp_g", [z, scale], [g], ["x", "p"], ["g"]), 1),
-            "nlp_grad_f": (ca.Function("nlp_grad_f", [z, scale], [cost, ca.gradient(cost, z)],
-                                       ["x", "p"], ["f", "grad_f_x"]), self._gradient_cost),
-            "nlp_jac_g": (ca.Function("nlp_jac_g", [z, scale], [g, ca.jacobian(g, z)],
-                                      ["x", "p"], ["g", "jac_g_x"]), self._jacobian_cost)}, jit)
+        functions = {
+            "nlp_f": ca.Function("nlp_f", [z, scale], [cost], ["x", "p"], ["f"]),
+            "nlp_g": ca.Function("nlp_g", [z, scale], [g], ["x", "p"], ["g"]),
+            "nlp_grad_f": ca.Function("nlp_grad_f", [z, scale], [cost, ca.gradient(cost, z)],
+                                      ["x", "p"], ["f", "grad_f_x"]),
+            "nlp_jac_g": ca.Function("nlp_jac_g", [z, scale], [g, ca.jacobian(g, z)],
+                                     ["x", "p"], ["g", "jac_g_x"])}
+        charges = {"nlp_f": 1, "nlp_g": 1, "nlp_grad_f": self._gradient_cost,
+                   "nlp_jac_g": self._jacobian_cost}
+        evaluated = _compiled(functions) if jit else functions
         self._ledger = _Ledger()
-        self._counted = {name: _Counted(name, function, charge, self._ledger)
-                         for name, (function, charge) in functions.items()}
+        self._counted = {name: _Counted(function, evaluated[name], charges[name], self._ledger)
+                         for name, function in functions.items()}
         x, p = ca.MX.sym("x", self.n_free), ca.MX.sym("p")
         nlp = {"x": x, "p": p, "f": self._counted["nlp_f"](x, p),
                "g": self._counted["nlp_g"](x, p)}
@@ -478,37 +481,32 @@ class Polisher:
         self._limit.start()
         out = self._solver(x0=np.asarray(z0)[self.smooth.free], p=scale, lbx=0.0, ubx=1.0,
                            lbg=-np.inf, ubg=0.0)
-        status = str(self._solver.stats()["return_status"])
-        if self._ledger.refused:
-            status += " (budget reached within an iteration)"
+        status = ("budget reached within an iteration" if self._ledger.refused
+                  else str(self._solver.stats()["return_status"]))
         z = np.array(z0, dtype=float)
         end = np.array(out["x"]).ravel() if self._limit.best is None else self._limit.best[1]
         z[self.smooth.free] = np.clip(end, 0.0, 1.0)
         return z, self._ledger.spent, status
 
 
-def _nlp_functions(functions: dict[str, tuple[ca.Function, int]],
-                   jit: bool) -> dict[str, tuple[ca.Function, int]]:
-    """The functions IPOPT calls (``name: (function, charge)``); with ``jit``, compiled.
+def _compiled(functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    """The functions IPOPT calls, compiled with the C compiler.
 
     The compiled form is CasADi's C code of the functions, built by
     ``tuner.simulation.compiled.build`` like the compiled simulation (same cache, key
     and flags, at ``-O1``: the code is large and compiling it at ``-O3`` takes far
     longer, and serial). If the compiler refuses it, a warning says so and IPOPT
-    evaluates the functions in CasADi's virtual machine.
+    evaluates the functions in CasADi's virtual machine (``functions`` themselves).
     """
-    if not jit:
-        return functions
     code = ca.CodeGenerator("nlp")
-    for function, _ in functions.values():
+    for function in functions.values():
         code.add(function)
     try:
         library = build(code.dump(), "nlp", "-O1", parallel=False)
     except CompileError as exc:
         warn_fallback(exc.reason, "ipopt evaluates the NLP uncompiled")
         return functions
-    return {name: (ca.external(name, str(library.path)), charge)
-            for name, (_, charge) in functions.items()}
+    return {name: ca.external(name, str(library.path)) for name in functions}
 
 
 class _Ledger:
@@ -540,18 +538,21 @@ class _Ledger:
 class _Counted(ca.Callback):
     """One of IPOPT's NLP functions, charged to a `_Ledger` on every call.
 
-    A call the ledger refuses is not evaluated: its outputs are NaN, which IPOPT takes
-    for an evaluation error (it backtracks, then stops), so a polish never runs more
+    A call is evaluated by ``evaluated`` (``function`` or its compiled form). A call the
+    ledger refuses is not evaluated: its outputs are NaN, which IPOPT takes for an
+    evaluation error (it backtracks, then stops), so a polish never runs more
     simulations than its budget. Derivatives, which IPOPT's set-up asks for but a
-    limited-memory solve never calls, are the wrapped function's.
+    limited-memory solve never calls, are ``function``'s.
     """
 
-    def __init__(self, name: str, function: ca.Function, charge: int, ledger: _Ledger) -> None:
+    def __init__(self, function: ca.Function, evaluated: ca.Function, charge: int,
+                 ledger: _Ledger) -> None:
         ca.Callback.__init__(self)
         self._function = function
+        self._evaluated = evaluated
         self._charge = charge
         self._ledger = ledger
-        self.construct(name, {})
+        self.construct(function.name(), {})
 
     def get_n_in(self) -> int:
         return self._function.n_in()
@@ -589,7 +590,7 @@ class _Counted(ca.Callback):
         if not self._ledger.charge(self._charge):
             return [ca.DM.nan(self._function.sparsity_out(i))
                     for i in range(self._function.n_out())]
-        return self._function.call(arg)
+        return self._evaluated.call(arg)
 
 
 def _renamed(function: ca.Function, name: str, inames: list[str], onames: list[str],
