@@ -196,7 +196,11 @@ def test_a_signal_at_a_random_moment_keeps_the_run_resumable(
         proc.send_signal(signum)
         _, stderr = proc.communicate(timeout=300)
         assert "Traceback" not in stderr
-        if proc.returncode in (0, 1):   # it had finished
+        # it had finished; or the command had returned, its records whole and its folder
+        # unlocked, and the signal met the interpreter's shutdown (the default action)
+        finished = proc.returncode == -signum and (out / "gains.yaml").exists() \
+            and not (out / LOCK).exists()
+        if proc.returncode in (0, 1) or finished:
             assert gains(out) == gains(uninterrupted)
             return
         assert proc.returncode == 128 + signum, stderr
